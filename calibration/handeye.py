@@ -10,9 +10,12 @@ motions to the others break them is an outlier and is dropped before the solve.
 The solve is ``cv2.calibrateHandEye`` with the method passed by keyword (passed positionally the
 fifth argument is an output slot and Tsai runs silently): Park by default, Daniilidis as a cross
 check. Degenerate motion sets (too few views, pure translation, rotations about one axis only) and
-inconsistent data (poses that look inverted, a moving board, camera translations off the robot's
-by a scale: a wrong ``--square-mm``, named with the implied square size) raise
-:class:`CalibrationError`.
+plainly inconsistent data (poses that look inverted, images out of order, a moving board, views
+that do not agree on one board pose) raise :class:`CalibrationError`; quality figures between
+their warning and refusal levels (noisy data) come back as warnings with the result. Camera
+translations off the robot's by one scale (a board of another size than ``--square-mm`` says, or
+a focal length that far off) leave the rotation right and scale the translation: the pitch check
+then allows for that scale, and the result carries a warning naming the implied square size.
 """
 
 from __future__ import annotations
@@ -44,10 +47,11 @@ PITCH_MIN_ANGLE = np.deg2rad(5.0)  # screw pitch compared only on motions rotati
 ANGLE_TOLERANCE = np.deg2rad(0.5)  # a view is an outlier above max(this, factor * median) ...
 PITCH_TOLERANCE = 0.002  # ... of rotation-angle (rad) or screw-pitch (m) mismatch
 OUTLIER_FACTOR = 4.0
-MAX_SCATTER_ROTATION = np.deg2rad(1.0)  # target2base must agree over the views within these
-MAX_SCATTER_TRANSLATION = 0.010
-MAX_DISAGREEMENT_ROTATION = np.deg2rad(0.5)  # Park and Daniilidis must agree within these
-MAX_DISAGREEMENT_TRANSLATION = 0.005
+# Quality limits, (rotation rad, translation m): above the first a warning, above the second a refusal
+# (the data is plainly wrong: shuffled images give ~8 deg / 15 mm median motion mismatch).
+MOTION_MISMATCH = ((ANGLE_TOLERANCE, PITCH_TOLERANCE), (np.deg2rad(2.0), 0.010))  # median, over the views
+SCATTER = ((np.deg2rad(1.0), 0.010), (np.deg2rad(3.0), 0.030))  # target2base RMS over the views
+DISAGREEMENT = ((np.deg2rad(0.5), 0.005), (np.deg2rad(2.0), 0.020))  # Park against Daniilidis
 MAX_CAMERA_OFFSET = 0.5  # m; a camera on a flange is not further from it
 MAX_SCALE_ERROR = 0.03  # camera translations may be this fraction off the robot's (board size, intrinsics)
 SCALE_SIGMAS = 4.0  # ... and only a scale error this many standard errors from 1 counts
@@ -72,6 +76,9 @@ class HandEyeResult:
         Per view used: (rotation rad, translation m) of its ``target2base`` from the mean.
     rejected : list[Rejected]
         Views left out, in the order they were dropped.
+    warnings : list[str]
+        Doubts the solve does not refuse: quality figures above their warning level, a board
+        scale the robot motions contradict.
     reprojection_px : dict[str, float] or None
         Per view used, the RMS error, px, of its corners against the board projected through
         ``(flange2base * cam2flange)^-1 * target2base``; None when solved from poses alone.
@@ -84,6 +91,7 @@ class HandEyeResult:
     residuals: dict[str, tuple[float, float]]
     rejected: list[Rejected] = field(default_factory=list)
     reprojection_px: dict[str, float] | None = None
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def views_used(self) -> list[str]:
@@ -113,6 +121,7 @@ class HandEyeResult:
             "views_rejected": [r.to_dict() for r in self.rejected],
             "target2base_scatter": {"rotation_deg": float(np.rad2deg(sr)), "translation_mm": st * 1e3},
             "methods_disagreement": {"rotation_deg": float(np.rad2deg(dr)), "translation_mm": dt * 1e3},
+            "warnings": list(self.warnings),
             **pixels,
             "view_residuals": {k: {"rotation_deg": float(np.rad2deg(v[0])), "translation_mm": v[1] * 1e3,
                                    **({} if self.reprojection_px is None
@@ -139,10 +148,12 @@ def _screw(M: pin.SE3) -> tuple[float, float]:
     return angle, float(abs(np.dot(axis, M.translation)))
 
 
-def motion_mismatch(flange2base: list[pin.SE3], target2cam: list[pin.SE3]) -> tuple[np.ndarray, np.ndarray]:
+def motion_mismatch(flange2base: list[pin.SE3], target2cam: list[pin.SE3],
+                    camera_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Pairwise invariant mismatches, each (N, N): rotation angle (rad) and screw pitch (m, NaN when unusable).
 
-    Needs no calibration: for a consistent pair of views both are zero up to noise.
+    Needs no calibration: for a consistent pair of views both are zero up to noise. The camera's
+    pitches are multiplied by ``camera_scale`` (the board scale the robot motions imply).
     """
     n = len(flange2base)
     d_angle = np.zeros((n, n))
@@ -153,25 +164,26 @@ def motion_mismatch(flange2base: list[pin.SE3], target2cam: list[pin.SE3]) -> tu
             b_angle, b_pitch = _screw(flange2base[j].inverse() * flange2base[i])
             d_angle[i, j] = d_angle[j, i] = abs(a_angle - b_angle)
             if min(a_angle, b_angle) >= PITCH_MIN_ANGLE:
-                d_pitch[i, j] = d_pitch[j, i] = abs(a_pitch - b_pitch)
+                d_pitch[i, j] = d_pitch[j, i] = abs(camera_scale * a_pitch - b_pitch)
     return d_angle, d_pitch
 
 
-def reject_outliers(names: list[str], flange2base: list[pin.SE3],
-                    target2cam: list[pin.SE3]) -> tuple[list[int], list[Rejected]]:
-    """Indices of the views that agree with each other, and the views dropped (worst first).
+def reject_outliers(names: list[str], flange2base: list[pin.SE3], target2cam: list[pin.SE3],
+                    camera_scale: float = 1.0) -> tuple[list[int], list[Rejected], str | None]:
+    """Indices of the views that agree with each other, the views dropped (worst first), and a doubt.
 
-    A view's score is the median mismatch of its motions to all other kept views; the worst view
-    goes while its score exceeds both the absolute tolerance and :data:`OUTLIER_FACTOR` times the
-    median score.
+    A view's score is the median mismatch of its motions to all other kept views (camera pitches
+    times ``camera_scale``); the worst view goes while its score exceeds both the absolute
+    tolerance and :data:`OUTLIER_FACTOR` times the median score. The doubt (or None) says when the
+    median score of the views kept is above the warning level of :data:`MOTION_MISMATCH`.
 
     Raises
     ------
     CalibrationError
-        The motions disagree as a whole (not one bad view): images and poses out of order, a moving
-        board, or a wrong square size.
+        The motions disagree as a whole (not one bad view), above the refusal level: images and
+        poses out of order, a moving board.
     """
-    d_angle, d_pitch = motion_mismatch(flange2base, target2cam)
+    d_angle, d_pitch = motion_mismatch(flange2base, target2cam, camera_scale)
     keep = list(range(len(names)))
     rejected: list[Rejected] = []
     while True:
@@ -184,21 +196,33 @@ def reject_outliers(names: list[str], flange2base: list[pin.SE3],
             score_p = np.nanmedian(sub_p, axis=1)
         score_p = np.nan_to_num(score_p, nan=0.0)
         med_a, med_p = float(np.median(score_a)), float(np.median(score_p))
-        if med_a > ANGLE_TOLERANCE or med_p > PITCH_TOLERANCE:
+        level = _level(med_a, med_p, MOTION_MISMATCH)
+        figures = f"{np.rad2deg(med_a):.2f} deg rotation angle, {med_p * 1e3:.1f} mm screw pitch"
+        if level == 2:
             raise CalibrationError(
-                f"the camera motions do not match the robot motions (median mismatch "
-                f"{np.rad2deg(med_a):.2f} deg rotation angle, {med_p * 1e3:.1f} mm screw pitch): images and "
+                f"the camera motions do not match the robot motions (median mismatch {figures}): images and "
                 "poses out of order, the board moved, or a wrong --square-mm")
         lim_a = max(ANGLE_TOLERANCE, OUTLIER_FACTOR * med_a)
         lim_p = max(PITCH_TOLERANCE, OUTLIER_FACTOR * med_p)
         badness = np.maximum(score_a / lim_a, score_p / lim_p)
         worst = int(np.argmax(badness))
         if badness[worst] <= 1.0 or len(keep) <= MIN_VIEWS:
-            return keep, rejected
+            doubt = None if level == 0 else (
+                f"the camera motions match the robot motions only to {figures} (median): noisy robot poses, "
+                "corners or intrinsics")
+            return keep, rejected, doubt
         rejected.append(Rejected(names[keep[worst]], (
             f"outlier: its motions' rotation angles differ by {np.rad2deg(score_a[worst]):.2f} deg and screw "
             f"pitches by {score_p[worst] * 1e3:.1f} mm (median) from the camera's")))
         del keep[worst]
+
+
+def _level(rotation: float, translation: float, limits: tuple) -> int:
+    """0 within the warning limits, 1 above them, 2 above the refusal limits (``limits`` as :data:`SCATTER`)."""
+    (warn_r, warn_t), (refuse_r, refuse_t) = limits
+    if rotation > refuse_r or translation > refuse_t:
+        return 2
+    return int(rotation > warn_r or translation > warn_t)
 
 
 def check_motion_set(flange2base: list[pin.SE3]) -> None:
@@ -248,17 +272,27 @@ def motion_scale(flange2base: list[pin.SE3], target2cam: list[pin.SE3],
     return float(x[3]), float(np.sqrt(max(cov[3, 3], 0.0))), float(np.sqrt(np.mean((M @ x - b) ** 2)))
 
 
-def _scale_problem(flange2base: list[pin.SE3], target2cam: list[pin.SE3], square: float | None) -> str | None:
-    """A message when the camera motions are off the robot's by a scale (wrong board size), else None."""
+def board_scale(flange2base: list[pin.SE3], target2cam: list[pin.SE3]) -> tuple[float, float] | None:
+    """The scale (and its standard error) by which the camera translations are off the robot's, or None.
+
+    None when the scale is within :data:`MAX_SCALE_ERROR` (or :data:`SCALE_SIGMAS` standard errors)
+    of 1, or when one scale does not explain the motions (something else is wrong with them).
+    """
     R = _calibrate(flange2base, target2cam, "park").rotation
     scale, sigma, residual = motion_scale(flange2base, target2cam, R)
     if abs(scale - 1.0) <= max(MAX_SCALE_ERROR, SCALE_SIGMAS * sigma):
         return None
     if not (0.5 < scale < 2.0) or residual > SCALE_FIT_RESIDUAL:
-        return None  # a scale does not explain these motions; something else is wrong
-    size = f" (squares of {square * scale * 1e3:.1f} mm, not {square * 1e3:.1f} mm)" if square else ""
-    return (f"the robot motions imply a board {scale:.3f} +- {sigma:.3f} times the declared size{size}: "
-            "check --square-mm and the camera intrinsics")
+        return None
+    return scale, sigma
+
+
+def scale_message(scale: tuple[float, float], square: float | None) -> str:
+    """What a board scale the robot motions imply means, naming the implied square size (``square``, m)."""
+    s, sigma = scale
+    size = f" (squares of {square * s * 1e3:.1f} mm, not {square * 1e3:.1f} mm)" if square else ""
+    return (f"the robot motions imply a board {s:.3f} +- {sigma:.3f} times the declared size{size}: check "
+            "--square-mm and the camera intrinsics; the translation of cam2flange scales with the board")
 
 
 def _calibrate(flange2base: list[pin.SE3], target2cam: list[pin.SE3], method: str) -> pin.SE3:
@@ -292,13 +326,14 @@ def solve_hand_eye(names: list[str], flange2base: list[pin.SE3], target2cam: lis
                    method: str = "park", square: float | None = None) -> HandEyeResult:
     """``cam2flange`` from views ``names`` with ``flange2base`` and ``target2cam`` (one each per view).
 
-    ``square`` (m), when given, only names the implied square size in a scale error.
+    ``square`` (m), when given, only names the implied square size in a scale warning.
 
     Raises
     ------
     CalibrationError
         Inconsistent counts, too few views, a degenerate motion set, poses that look inverted,
-        views that do not agree, or methods that disagree; the message names the problem.
+        views that do not agree, or methods that disagree; the message names the problem (and the
+        implied square size when a board scale is off).
     """
     if method not in METHODS:
         raise CalibrationError(f"unknown hand-eye method '{method}' (one of {', '.join(METHODS)})")
@@ -306,42 +341,41 @@ def solve_hand_eye(names: list[str], flange2base: list[pin.SE3], target2cam: lis
         raise CalibrationError(f"inconsistent views: {len(names)} names, {len(flange2base)} robot poses, "
                                f"{len(target2cam)} board poses")
     check_motion_set(flange2base)
-    try:
-        keep, rejected = reject_outliers(names, flange2base, target2cam)
-    except CalibrationError:
-        problem = _scale_problem(flange2base, target2cam, square)
-        if problem is None:
-            raise
-        raise CalibrationError(problem) from None
+    scale = board_scale(flange2base, target2cam)
+    keep, rejected, doubt = reject_outliers(names, flange2base, target2cam, 1.0 if scale is None else scale[0])
+    doubts = [] if doubt is None else [doubt]
     F = [flange2base[i] for i in keep]
     T = [target2cam[i] for i in keep]
     check_motion_set(F)
+    scale = board_scale(F, T)
+    if scale is not None:
+        doubts.append(scale_message(scale, square))
     X = _calibrate(F, T, method)
     board, dev = target2base_spread(F, T, X)
     scatter_r = float(np.sqrt(np.mean(dev[:, 0] ** 2)))
     scatter_t = float(np.sqrt(np.mean(dev[:, 1] ** 2)))
-    if scatter_r > MAX_SCATTER_ROTATION or scatter_t > MAX_SCATTER_TRANSLATION \
-            or np.linalg.norm(X.translation) > MAX_CAMERA_OFFSET:
+    scatter = _level(scatter_r, scatter_t, SCATTER)
+    if scatter or np.linalg.norm(X.translation) > MAX_CAMERA_OFFSET:
         inverted = [P.inverse() for P in F]
         Xi = _calibrate(inverted, T, method)
         _, dev_i = target2base_spread(inverted, T, Xi)
-        if np.sqrt(np.mean(dev_i[:, 0] ** 2)) <= MAX_SCATTER_ROTATION \
-                and np.sqrt(np.mean(dev_i[:, 1] ** 2)) <= MAX_SCATTER_TRANSLATION:
+        if _level(np.sqrt(np.mean(dev_i[:, 0] ** 2)), np.sqrt(np.mean(dev_i[:, 1] ** 2)), SCATTER) == 0:
             raise CalibrationError("the robot poses look inverted (base2flange given where flange2base is "
                                    "expected): their inverses fit the board views, the poses as given do not")
-        problem = _scale_problem(F, T, square)
-        if problem is not None:
-            raise CalibrationError(problem)
-        raise CalibrationError(
-            f"the views do not agree on one board pose: target2base scatter {np.rad2deg(scatter_r):.2f} deg, "
-            f"{scatter_t * 1e3:.1f} mm (cam2flange {np.linalg.norm(X.translation) * 1e3:.0f} mm from the flange)")
-    problem = _scale_problem(F, T, square)
-    if problem is not None:
-        raise CalibrationError(problem)
+    figures = (f"target2base scatter {np.rad2deg(scatter_r):.2f} deg, {scatter_t * 1e3:.1f} mm (cam2flange "
+               f"{np.linalg.norm(X.translation) * 1e3:.0f} mm from the flange)")
+    if scatter == 2 or np.linalg.norm(X.translation) > MAX_CAMERA_OFFSET:
+        cause = "" if scale is None else f"; {scale_message(scale, square)}"
+        raise CalibrationError(f"the views do not agree on one board pose: {figures}{cause}")
+    if scatter == 1:
+        doubts.append(f"the views agree on one board pose only to {figures}")
     cross = _calibrate(F, T, CROSS_CHECK if method != CROSS_CHECK else "park")
     dt, dr = pose_error(X, cross)
-    if dr > MAX_DISAGREEMENT_ROTATION or dt > MAX_DISAGREEMENT_TRANSLATION:
-        raise CalibrationError(f"{method} and the cross check disagree by {np.rad2deg(dr):.2f} deg, "
-                               f"{dt * 1e3:.1f} mm: the motion set is too noisy or nearly degenerate")
+    disagreement = _level(dr, dt, DISAGREEMENT)
+    figures = f"{method} and the cross check disagree by {np.rad2deg(dr):.2f} deg, {dt * 1e3:.1f} mm"
+    if disagreement == 2:
+        raise CalibrationError(f"{figures}: the motion set is too noisy or nearly degenerate")
+    if disagreement == 1:
+        doubts.append(f"{figures}: a noisy or weakly spread motion set")
     residuals = {names[i]: (float(dev[k, 0]), float(dev[k, 1])) for k, i in enumerate(keep)}
-    return HandEyeResult(X, method, cross, board, residuals, rejected)
+    return HandEyeResult(X, method, cross, board, residuals, rejected, warnings=doubts)

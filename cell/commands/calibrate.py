@@ -149,6 +149,8 @@ def _run_routine(args: argparse.Namespace, pattern) -> int:
 
 
 def _report(args: argparse.Namespace, answer: dict, output: str | None) -> None:
+    for doubt in answer.get("warnings", []):
+        print(f"reelpick calibrate: warning: {doubt}", file=sys.stderr)
     if args.json:
         print(json.dumps(answer, indent=2))
         return

@@ -18,9 +18,8 @@ from calibration.board_pose import board_pose
 from calibration.camera_info import load_camera_info
 from calibration.chessboard import parse_pattern
 from calibration.dataset import load_image, read_dataset
-from calibration.handeye_views import solve_dataset
+from calibration.handeye_file import load_hand_eye
 from cell.cli import main
-from cell.errors import CalibrationError
 from motion.pose import pose_error
 
 pytestmark = pytest.mark.integration
@@ -69,25 +68,25 @@ def test_our_board_poses_with_opencv_park_reproduce_the_visp_solver_result():
     assert_agrees(pin.SE3(R, t.reshape(3)))
 
 
-def test_offline_solve_refuses_the_published_board_size_and_names_the_implied_one():
-    """The robot motions and the camera motions disagree in scale by 14 %: the solve says so, with the size.
+def test_offline_solve_agrees_with_the_published_result_and_warns_of_the_board_scale(tmp_path, capsys):
+    """``reelpick calibrate hand-eye --dataset`` at the published 23.6 mm: ViSP's eMc within 1 mm / 0.1 deg.
 
-    ViSP itself reports a 5.4 mm / 0.46 deg residual on these views; a board of 23.6 mm squares cannot
-    explain the robot's translations (see docs/handeye-public-data.md). A silently scaled cam2flange
-    would put every pick off by centimetres, so the solve refuses.
+    The robot motions and the camera motions disagree in scale by 14 % (ViSP itself reports a 5.4 mm /
+    0.46 deg residual on these views, see docs/handeye-public-data.md): the solve says so in one warning
+    line naming the implied square size, in the JSON and in the file, and still solves.
     """
-    with pytest.raises(CalibrationError, match=r"squares of 27\.0 mm, not 23\.6 mm"):
-        solve_dataset(DATASET, parse_pattern(PATTERN, SQUARE_MM), load_camera_info(DATASET / "camera.yaml"))
-
-
-def test_cli_refuses_it_with_one_line_and_writes_no_file(tmp_path, capsys):
     out = tmp_path / "handeye.yaml"
     status = main(["calibrate", "hand-eye", "--dataset", str(DATASET), "--camera", str(DATASET / "camera.yaml"),
                    "--pattern", PATTERN, "--square-mm", str(SQUARE_MM), "--output", str(out), "--json"])
-    err = capsys.readouterr().err.strip()
-    assert status == 2
-    assert len(err.splitlines()) == 1 and "27.0 mm" in err
-    assert not out.exists()
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    doc = json.loads(captured.out)
+    assert doc["method"] == "park" and doc["views_used"] == 8 and doc["views_rejected"] == []
+    assert_agrees(pin.SE3(pin.exp3(np.array(doc["cam2flange"]["rotation_vector"])),
+                          np.array(doc["cam2flange"]["translation_m"])))
+    assert len(doc["warnings"]) == 1 and "squares of 27.0 mm, not 23.6 mm" in doc["warnings"][0]
+    assert captured.err.strip().splitlines() == [f"reelpick calibrate: warning: {doc['warnings'][0]}"]
+    assert load_hand_eye(out) is not None and "27.0 mm" in out.read_text()
 
 
 def test_with_the_implied_board_size_the_rotation_agrees_with_visp(tmp_path, capsys):

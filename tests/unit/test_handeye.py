@@ -100,6 +100,19 @@ def test_outlier_view_rejected():
     assert dt < 1.0e-3 and np.rad2deg(dr) < 0.1
 
 
+def test_noisy_robot_poses_solve_with_warnings_that_name_the_figures():
+    """Robot readings off by 0.5 deg / 5 mm: noisy, not wrong data; solved, each doubt named."""
+    names, F, T = synthetic_views(14)
+    rng = np.random.default_rng(14)
+    F = [P * se3_from_rt(rng.normal(0.0, np.deg2rad(0.5), 3), rng.normal(0.0, 0.005, 3)) for P in F]
+    result = solve_hand_eye(names, F, T)
+    assert len(result.views_used) == len(names)
+    assert len(result.warnings) == 2
+    assert "match the robot motions only to" in result.warnings[0]
+    assert "one board pose only to target2base scatter" in result.warnings[1]
+    assert result.to_dict()["warnings"] == result.warnings
+
+
 def test_too_few_views():
     names, F, T = synthetic_views(6, n=MIN_VIEWS - 1)
     with pytest.raises(CalibrationError, match="at least"):
@@ -145,11 +158,20 @@ def test_shuffled_images_refused():
 
 
 @pytest.mark.parametrize("factor", [1.25, 1.06, 0.9])
-def test_wrong_square_size_refused_with_the_implied_size(factor):
+def test_wrong_square_size_warns_with_the_implied_size_and_keeps_the_rotation(factor):
     names, F, T = synthetic_views(12)
     T = [pin.SE3(P.rotation, P.translation / factor) for P in T]  # board printed `factor` larger than told
-    with pytest.raises(CalibrationError, match=f"squares of {20 * factor:.1f} mm, not 20.0 mm"):
-        solve_hand_eye(names, F, T, square=0.020)
+    result = solve_hand_eye(names, F, T, square=0.020)
+    assert len(result.warnings) == 1 and f"squares of {20 * factor:.1f} mm, not 20.0 mm" in result.warnings[0]
+    assert result.quality()["warnings"] == result.warnings
+    assert len(result.views_used) == len(names)  # the scale is allowed for: no view taken for an outlier
+    _, dr = pose_error(result.cam2flange, TRUE_CAM2FLANGE)
+    assert np.rad2deg(dr) < 0.1
+
+
+def test_right_square_size_gives_no_warning():
+    names, F, T = synthetic_views(12)
+    assert solve_hand_eye(names, F, T, square=0.020).warnings == []
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
