@@ -1,4 +1,4 @@
-"""Camera intrinsics as ROS camera_info YAML (``plumb_bob`` distortion).
+"""Camera intrinsics as ROS camera_info YAML (``plumb_bob`` or ``rational_polynomial`` distortion).
 
 The file format is the one ``camera_calibration`` in ROS writes and ``reelpick detect --camera``
 reads::
@@ -11,6 +11,9 @@ reads::
     distortion_coefficients: {rows: 1, cols: 5, data: [k1, k2, p1, p2, k3]}
     rectification_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}
     projection_matrix: {rows: 3, cols: 4, data: [...]}
+
+``rational_polynomial`` (as ROS writes for wide lenses) holds the 8 coefficients
+``[k1, k2, p1, p2, k3, k4, k5, k6]`` in OpenCV's order.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from cell.yaml_io import read_yaml, write_yaml_atomic
 
 @dataclass(frozen=True)
 class CameraModel:
-    """Pinhole camera with plumb-bob distortion.
+    """Pinhole camera with plumb-bob (5 coefficients) or rational-polynomial (8) distortion.
 
     Attributes
     ----------
@@ -35,8 +38,8 @@ class CameraModel:
         Image size, px.
     K : ndarray, shape (3, 3)
         Camera matrix, px.
-    dist : ndarray, shape (5,)
-        Distortion ``[k1, k2, p1, p2, k3]``.
+    dist : ndarray, shape (5,) or (8,)
+        Distortion ``[k1, k2, p1, p2, k3]`` or ``[k1, k2, p1, p2, k3, k4, k5, k6]`` (OpenCV's order).
     """
 
     width: int
@@ -63,6 +66,9 @@ class CameraModel:
         return CameraModel(round(self.width * factor), round(self.height * factor), S @ self.K, self.dist.copy())
 
 
+DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8}  # model -> number of coefficients
+
+
 def _matrix(doc: dict, key: str, rows: int, cols: int, path: Path) -> np.ndarray:
     node = doc.get(key)
     if not isinstance(node, dict) or "data" not in node:
@@ -86,17 +92,18 @@ def load_camera_info(path: str | Path) -> CameraModel:
         if not isinstance(doc.get(key), int) or doc[key] <= 0:
             raise ConfigError(f"{path}: '{key}' must be a positive integer")
     model = doc.get("distortion_model", "plumb_bob")
-    if model != "plumb_bob":
-        raise ConfigError(f"{path}: distortion_model '{model}' is not supported (only plumb_bob)")
+    if model not in DISTORTION_MODELS:
+        raise ConfigError(f"{path}: distortion_model '{model}' is not supported (plumb_bob or rational_polynomial)")
     K = _matrix(doc, "camera_matrix", 3, 3, path)
     if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
         raise ConfigError(f"{path}: 'camera_matrix' is not a valid camera matrix")
-    dnode = doc.get("distortion_coefficients", {"data": [0.0] * 5})
+    size = DISTORTION_MODELS[model]
+    dnode = doc.get("distortion_coefficients", {"data": [0.0] * size})
     n = len(dnode.get("data", [])) if isinstance(dnode, dict) and isinstance(dnode.get("data"), list) else -1
-    if n not in (4, 5, 8):
-        raise ConfigError(f"{path}: 'distortion_coefficients.data' must hold 5 numbers for plumb_bob")
+    if n not in ((4, 5) if model == "plumb_bob" else (8,)):
+        raise ConfigError(f"{path}: 'distortion_coefficients.data' must hold {size} numbers for {model}, got {n}")
     dist = _matrix(doc, "distortion_coefficients", 1, n, path).ravel()
-    dist = np.concatenate([dist, np.zeros(max(0, 5 - dist.size))])[:5]
+    dist = np.concatenate([dist, np.zeros(size - dist.size)])
     return CameraModel(int(doc["image_width"]), int(doc["image_height"]), K, dist)
 
 
@@ -108,8 +115,9 @@ def camera_info_dict(model: CameraModel, name: str = "reelpick") -> dict:
         "image_height": int(model.height),
         "camera_name": name,
         "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in model.K.ravel()]},
-        "distortion_model": "plumb_bob",
-        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [float(v) for v in model.dist.ravel()]},
+        "distortion_model": "plumb_bob" if model.dist.size == 5 else "rational_polynomial",
+        "distortion_coefficients": {"rows": 1, "cols": int(model.dist.size),
+                                    "data": [float(v) for v in model.dist.ravel()]},
         "rectification_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in np.eye(3).ravel()]},
         "projection_matrix": {"rows": 3, "cols": 4, "data": [float(v) for v in P.ravel()]},
     }

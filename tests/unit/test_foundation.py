@@ -41,6 +41,26 @@ def test_camera_info_round_trip(tmp_path):
     assert (back.width, back.height) == (2064, 1544)
 
 
+def test_rational_polynomial_camera_info_keeps_all_eight_coefficients(tmp_path):
+    K = np.array([[2400.0, 0, 1032.0], [0, 2400.0, 772.0], [0, 0, 1]])
+    dist = np.array([0.3, -0.1, 0.001, -0.001, 0.02, 0.6, -0.05, 0.04])
+    save_camera_info(CameraModel(2064, 1544, K, dist), tmp_path / "cam.yaml")
+    assert "rational_polynomial" in (tmp_path / "cam.yaml").read_text()
+    back = load_camera_info(tmp_path / "cam.yaml")
+    np.testing.assert_allclose(back.dist, dist)
+    pts = np.array([[0.2, 0.15, 0.5]])
+    plumb = CameraModel(2064, 1544, K, dist[:5])
+    assert np.linalg.norm(back.project(pts) - plumb.project(pts)) > 1.0  # k4..k6 are used, not dropped
+
+
+def test_plumb_bob_with_eight_coefficients_is_refused_by_name(tmp_path):
+    p = tmp_path / "cam.yaml"
+    p.write_text("image_width: 10\nimage_height: 10\ncamera_matrix: {rows: 3, cols: 3, data: [5, 0, 5, 0, 5, 5, 0, 0, 1]}\n"
+                 "distortion_model: plumb_bob\ndistortion_coefficients: {rows: 1, cols: 8, data: [0, 0, 0, 0, 0, 0, 0, 0]}\n")
+    with pytest.raises(ConfigError, match="5 numbers for plumb_bob, got 8"):
+        load_camera_info(p)
+
+
 def test_undistort_inverts_project():
     K = np.array([[2400.0, 0, 1032.0], [0, 2400.0, 772.0], [0, 0, 1]])
     model = CameraModel(2064, 1544, K, np.array([-0.2, 0.1, 0.001, -0.001, 0.0]))
