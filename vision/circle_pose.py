@@ -140,21 +140,29 @@ def pose_spread(ellipse: Ellipse, cov: np.ndarray, K: np.ndarray, radius: float,
     return PoseSpread(rms(ang), rms(lat), rms(axl))
 
 
-def _circle_conic(center: np.ndarray, normal: np.ndarray, radius: float, K: np.ndarray) -> np.ndarray:
-    """Image conic (3, 3) of the circle (centre (3,), unit normal (3,), radius m) under ``K``."""
-    x = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(normal, x)
-    H = K @ np.column_stack([x, y, center])
-    Hi = np.linalg.inv(H)
-    return Hi.T @ np.diag([1.0, 1.0, -radius * radius]) @ Hi
+def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) spanning the plane of unit ``normal`` (3,), as :func:`ring_points` takes them."""
+    n0, n1, n2 = normal
+    x = np.array([0.0, n2, -n1]) if abs(n0) < 0.9 else np.array([-n2, 0.0, n0])  # normal x e_x or x e_y
+    x /= np.sqrt(x @ x)
+    y = np.array([n1 * x[2] - n2 * x[1], n2 * x[0] - n0 * x[2], n0 * x[1] - n1 * x[0]])
+    return x, y
 
 
-def _sampson(C: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    P = np.column_stack([pts, np.ones(len(pts))])
-    CP = P @ C
-    q = (CP * P).sum(axis=1)
-    g = 2.0 * CP[:, :2]
+def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, K: np.ndarray,
+                     pts: np.ndarray) -> np.ndarray:
+    """First-order geometric distance, px, of image points ``pts`` (N, 2) to the images of the
+    concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``.
+
+    The image conic of a circle of radius r is ``Hi.T diag(1, 1, -r^2) Hi`` with ``Hi`` the inverse
+    of the plane's homography ``K [x y c]``; with ``u = Hi p`` its value is ``u0^2 + u1^2 - r^2 u2^2``.
+    """
+    x, y = _plane_basis(normal)
+    Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
+    u = pts @ Hi[:, :2].T + Hi[:, 2]
+    r2 = radii * radii
+    q = u[:, 0] ** 2 + u[:, 1] ** 2 - r2 * u[:, 2] ** 2
+    g = 2.0 * (u[:, :1] * Hi[0, :2] + u[:, 1:2] * Hi[1, :2] - (r2 * u[:, 2])[:, None] * Hi[2, :2])
     return q / np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
 
 
@@ -191,9 +199,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     from scipy.optimize import least_squares
 
     n0 = start.normal
-    e1 = np.cross(n0, [1.0, 0.0, 0.0] if abs(n0[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n0, e1)
+    e1, e2 = _plane_basis(n0)
     z = float(np.linalg.norm(start.center))
 
     npar = 5 if free is None else 6
@@ -204,9 +210,12 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
         return start.center + p[2:5] * z * 1e-3, n / np.linalg.norm(n), radii
 
+    pts_all = np.concatenate([pts for pts, _ in borders])
+    owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
+
     def residuals(p):
         c, n, radii = unpack(p)
-        return np.concatenate([_sampson(_circle_conic(c, n, r, K), pts) for (pts, _), r in zip(borders, radii)])
+        return _circles_sampson(c, n, np.asarray(radii)[owner], K, pts_all)
 
     try:
         sol = least_squares(residuals, np.zeros(npar), loss="soft_l1", f_scale=0.7, method="trf",
@@ -240,9 +249,7 @@ def ring_points(pose: CirclePose, radii: np.ndarray, n: int) -> np.ndarray:
     Returns shape (k * n, 3) in the camera frame, m, radius-major (``reshape(k, n, 3)`` gives the rings).
     """
     nrm = pose.normal
-    x = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(nrm, x)
+    x, y = _plane_basis(nrm)
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     ring = np.outer(np.cos(t), x) + np.outer(np.sin(t), y)
     return (pose.center + np.asarray(radii, dtype=float)[:, None, None] * ring[None]).reshape(-1, 3)
