@@ -7,7 +7,8 @@ centre. The distance starts near the taught one and grows until the whole board,
 squares and a margin, projects into the image. Each camera pose becomes a flange pose through a
 PLANNING guess of ``cam2flange`` (the nominal mounting or an earlier calibration; the solve does
 not depend on it, only how well centred the board stays). Every pose must be reachable by IK
-within the joint limits on the branch of the taught view.
+within the joint limits on the branch of the taught view, and, when the cell sets workspace
+limits, the joint move to it from the pose before must keep the arm inside them.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ import pinocchio as pin
 from calibration.camera_info import CameraModel
 from calibration.chessboard import Pattern
 from cell.errors import CalibrationError, Unreachable
+from motion.joint_path import joint_move_samples
 from motion.kinematics import Kinematics
 from motion.pose import look_at
+from motion.workspace import Workspace
 
 TILT_RANGE = (np.deg2rad(10.0), np.deg2rad(20.0))  # from the taught view: 20 to 40 deg of spread
 MAX_ROLL = np.deg2rad(20.0)
@@ -56,7 +59,7 @@ def board_in_view(target2cam: pin.SE3, pattern: Pattern, camera: CameraModel, ma
 
 def generate_poses(kinematics: Kinematics, view_joints: np.ndarray, target2cam: pin.SE3,
                    planning_cam2flange: pin.SE3, pattern: Pattern, camera: CameraModel, n: int = 20,
-                   seed: int = 0) -> list[np.ndarray]:
+                   seed: int = 0, workspace: Workspace | None = None) -> list[np.ndarray]:
     """Joint configurations (each (6,) rad) of ``n`` views around the taught one, in visiting order.
 
     Parameters
@@ -69,6 +72,8 @@ def generate_poses(kinematics: Kinematics, view_joints: np.ndarray, target2cam: 
         The board as seen at ``view_joints``.
     planning_cam2flange : pin.SE3
         A guess of the camera mounting, for planning only.
+    workspace : Workspace, optional
+        The cell's limits; every joint move between the poses (from the taught view on) stays inside.
 
     Raises
     ------
@@ -99,6 +104,9 @@ def generate_poses(kinematics: Kinematics, view_joints: np.ndarray, target2cam: 
             roll = rng.uniform(-MAX_ROLL, MAX_ROLL)
             q = _reach(kinematics, centre, direction, d0 * rng.uniform(*DISTANCE_RANGE), d0, up, roll,
                        board2base, planning_cam2flange, pattern, camera, q_prev, q0)
+            if q is not None and workspace is not None \
+                    and workspace.path_violation(kinematics, joint_move_samples(q_prev, q)) is not None:
+                q = None
             if q is not None:
                 found.append(q)
                 q_prev = q  # neighbours in visiting order: IK from the last pose keeps moves short
@@ -106,7 +114,8 @@ def generate_poses(kinematics: Kinematics, view_joints: np.ndarray, target2cam: 
         else:
             raise CalibrationError(
                 f"no reachable calibration pose with the whole board in view in direction {k + 1} of {n} "
-                f"around the taught view ({len(found)} found before); teach a view with more room around it")
+                f"around the taught view ({len(found)} found before){'' if workspace is None else ' inside the workspace'}; "
+                "teach a view with more room around it")
     return found
 
 

@@ -26,17 +26,20 @@ from calibration.poses import generate_poses
 from cell.devices import Arm, Camera
 from cell.errors import CalibrationError, DeviceError, InputError
 from motion.kinematics import Kinematics
+from motion.workspace import Workspace
 
 
 @dataclass(frozen=True)
 class RoutineSettings:
-    """Motion settings of the routine: joint speed rad/s, acceleration rad/s^2, settle time s, move timeout s."""
+    """Motion settings of the routine: joint speed rad/s, acceleration rad/s^2, settle time s, move
+    timeout s, grab timeout s, and the cell's workspace limits (None: none set)."""
 
     speed: float = 0.5
     acceleration: float = 0.8
     settle_s: float = 0.5
     move_timeout_s: float = 60.0
     grab_timeout_s: float = 2.0
+    workspace: Workspace | None = None
 
 
 @dataclass
@@ -82,7 +85,7 @@ def run_routine(arm: Arm, camera: Camera, kinematics: Kinematics, camera_model: 
         if taught is None:
             raise CalibrationError(f"taught view: {why}; move the arm so the camera sees the whole board")
         joints = generate_poses(kinematics, q_view, taught.target2cam, planning_cam2flange, pattern,
-                                camera_model, n_poses, seed)
+                                camera_model, n_poses, seed, s.workspace)
         bar = tqdm(joints, desc="hand-eye views", unit="view", disable=not progress, leave=True)
         found = 0
         for i, q in enumerate(bar):

@@ -10,10 +10,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from cell.errors import ConfigError
 from cell.yaml_io import read_yaml
+from motion.workspace import Workspace
 
 
 class _Strict(BaseModel):
@@ -118,6 +120,24 @@ class MotionConfig(_Strict):
     refine_tolerance_m: float = Field(0.004, gt=0.0)
     refine_tolerance_rad: float = Field(0.035, gt=0.0)
     carry_joints: tuple[float, float, float, float, float, float] = (0.0, -1.9, 1.9, -1.57, -1.57, 0.0)
+    # The cell's limits, base frame: the elbow, wrist, flange and TCP stay inside this box (both or neither).
+    workspace_min_m: tuple[float, float, float] | None = None
+    workspace_max_m: tuple[float, float, float] | None = None
+
+    @model_validator(mode="after")
+    def _workspace_box(self):
+        if (self.workspace_min_m is None) != (self.workspace_max_m is None):
+            raise ValueError("motion.workspace_min_m and motion.workspace_max_m go together")
+        if self.workspace_min_m is not None and not all(
+                lo < hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError("motion.workspace_min_m must lie below motion.workspace_max_m on every axis")
+        return self
+
+    def workspace(self) -> Workspace | None:
+        """The cell's workspace limits, or None when none are set."""
+        if self.workspace_min_m is None:
+            return None
+        return Workspace(np.array(self.workspace_min_m), np.array(self.workspace_max_m))
 
 
 class CalibrationFiles(_Strict):

@@ -35,7 +35,9 @@ from cell.devices import CellDevices, GripState, SafetyState
 from cell.errors import (DeviceError, EmergencyStop, GripperFault, InputError,
                          ProtectiveStop, Unreachable)
 from cell.record import EstimateRecord, PickEvent, PickRecord, StateTiming
+from motion.joint_path import joint_move_samples
 from motion.pose import frame_with_z
+from motion.workspace import Workspace
 
 STATES = ("idle", "docking", "framing", "locating", "scanning", "refining", "planning", "approaching",
           "inserting", "reestimating", "gripping", "releasing", "retracting", "extracting", "leaving",
@@ -546,6 +548,9 @@ class PickCycle:
         q_now = self._read_joints()
         if skip_if_there and float(np.max(np.abs(q_now - q))) < 1e-3:
             return
+        workspace = m.workspace()
+        if workspace is not None:
+            self._refuse_outside(workspace, joint_move_samples(q_now, q))
         self._guard()
         self.devices.arm.move_joints(q, m.joint_speed, m.joint_acceleration,
                                      timeout=planning.joint_move_timeout(q_now, q, m.joint_speed,
@@ -557,9 +562,20 @@ class PickCycle:
         self._guard()
         distance = float(np.linalg.norm(self.devices.arm.tcp_pose(timeout=self.config.arm.timeout_s).translation
                                         - tcp2base.translation))
+        workspace = m.workspace()
+        if workspace is not None:
+            kin, q_now = self.devices.kinematics, self._read_joints()
+            self._refuse_outside(workspace, planning.pose_line_joints(kin, kin.tcp2base(q_now), tcp2base, q_now))
         self._guard()
         self.devices.arm.move_linear(tcp2base, speed, m.linear_acceleration,
                                      timeout=planning.linear_move_timeout(distance, speed, m.linear_acceleration))
+
+    def _refuse_outside(self, workspace: Workspace, joints: np.ndarray) -> None:
+        """Raise :class:`Unreachable` (nothing has moved) if the sampled path ``joints`` (n, 6) leaves
+        the cell's ``workspace``."""
+        why = workspace.path_violation(self.devices.kinematics, joints)
+        if why is not None:
+            raise Unreachable(f"motion refused before moving: {why}")
 
     def _close_estimate(self, reel2base: pin.SE3, view: str) -> tuple[pin.SE3 | None, str | None]:
         """Estimate from a close view of the core at ``reel2base``: the camera above the axis first,
@@ -629,7 +645,7 @@ class PickCycle:
             q = kin.ik(tcp2base, q_now, frame="tcp")
         except Unreachable as exc:
             return str(exc)
-        why = planning.path_clearance(kin, planning.joint_move_samples(q_now, q), front, reel2base, axis)
+        why = planning.path_clearance(kin, joint_move_samples(q_now, q), front, reel2base, axis)
         if why is not None:
             return f"{line_problem}; joint move: {why}"
         self._move_joints(q)

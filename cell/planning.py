@@ -21,7 +21,6 @@ from motion.pose import angle_between, frame_with_z
 LINE_STEP_M = 0.005  # m between IK samples along a checked line
 LINE_STEP_RAD = np.deg2rad(2.0)  # rad of turn between IK samples along a checked line
 MAX_JOINT_STEP = 0.15  # rad; a larger change between neighbouring line samples is a branch jump
-JOINT_PATH_STEP = 0.02  # rad of the largest joint between FK samples of a joint move
 PILE_CLEARANCE = 0.03  # m the tool keeps in front of the pile's front unless it is in the tunnel
 TUNNEL_RADIUS = 0.03  # m around the core axis where the tool may go deeper (the picked reels' space)
 STANDOFF = PILE_CLEARANCE + 0.01  # m in front of the pile where views and staging put the TCP
@@ -143,13 +142,6 @@ def pile_front_depth(volume_min: np.ndarray, volume_max: np.ndarray, axis: np.nd
     lo, hi = np.asarray(volume_min, dtype=float), np.asarray(volume_max, dtype=float)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     return float(np.min(corners @ a))
-
-
-def joint_move_samples(q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-    """The joint-space straight line of a joint move, every ``JOINT_PATH_STEP`` rad of the largest joint, (n, 6)."""
-    q0, q1 = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-    n = max(2, int(np.ceil(float(np.max(np.abs(q1 - q0))) / JOINT_PATH_STEP)))
-    return q0 + np.linspace(0.0, 1.0, n + 1)[:, None] * (q1 - q0)
 
 
 def path_clearance(kinematics: Kinematics, joints: np.ndarray, front_depth: float, reel2base: pin.SE3,

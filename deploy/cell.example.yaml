@@ -53,6 +53,10 @@ motion:
   approach_m: 0.10
   contact_tolerance_m: 0.006
   carry_joints: [0.0, -1.9, 1.9, -1.57, -1.57, 0.0]
+  # The cell's limits in the robot base frame (as the controller's safety planes): every planned motion
+  # keeps the elbow, wrist, flange and TCP inside this box or is refused before it starts.
+  workspace_min_m: [-0.90, -0.90, -0.40]
+  workspace_max_m: [1.20, 0.90, 1.00]
 
 # Four piles on the wagon, 2 x 2; axes rise 6 degrees towards the back of the wagon.
 # framing_joints: where the camera sees the whole pile front; taught with the wagon docked.

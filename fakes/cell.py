@@ -87,6 +87,10 @@ CARRY_JOINTS = (-1.752, -1.142, -2.6, 0.072, -2.933, 1.052)
 BOARD_VIEW_JOINTS = (-1.752 - np.pi / 2, -1.142, -2.6, 0.072, -2.933, 1.052)  # carry turned away from the wagon
 BOARD_DISTANCE = 0.55  # m, camera to board: far enough that the whole board is clear of the stop plate in the image corner
 GRIP_FAULT_CODE = 0x0E  # Robotiq FLT: overcurrent
+# The cell's limits (base frame), as safety planes: the floor 0.40 m below the arm's base, the
+# aisle 0.90 m to either side and behind, a wall 1.20 m in front (beyond the wagon's back).
+WORKSPACE_MIN = (-0.90, -0.90, -0.40)
+WORKSPACE_MAX = (1.20, 0.90, 1.00)
 
 
 def sim_kinematics() -> Kinematics:
@@ -133,7 +137,7 @@ def sim_config(kinds: dict[int, str] | None = None) -> CellConfig:
         arm=ArmConfig(driver="sim", model=ARM_MODEL, tcp=PoseConfig(translation_m=(0.0, 0.0, TCP_LENGTH))),
         gripper=GripperConfig(driver="sim"),
         fingers=SIM_FINGERS,
-        motion=MotionConfig(carry_joints=CARRY_JOINTS),
+        motion=MotionConfig(carry_joints=CARRY_JOINTS, workspace_min_m=WORKSPACE_MIN, workspace_max_m=WORKSPACE_MAX),
         piles=[_pile_config(kin, pid, kind) for pid, kind in sorted(kinds.items())])
 
 

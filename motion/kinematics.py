@@ -123,6 +123,16 @@ class Kinematics:
         """``tcp2base`` at joints ``q`` (6,) rad."""
         return self.frame2base(q, "tcp")
 
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """Origins of the six joint frames in the base frame at joints ``q`` (6,) rad, shape (6, 3), m.
+
+        Each lies on its joint's axis (DH frames): index 2 is the elbow, 4 the wrist's second joint.
+        """
+        qv = self._joints(q)
+        with self._lock:
+            pin.forwardKinematics(self.model, self.data, qv)
+            return np.array([self.data.oMi[i].translation for i in range(1, 7)])
+
     def within_limits(self, q: np.ndarray) -> bool:
         """Whether every joint of ``q`` (6,) rad lies within the limits."""
         qv = np.asarray(q, dtype=float).reshape(-1)

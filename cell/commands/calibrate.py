@@ -122,14 +122,17 @@ def _run_routine(args: argparse.Namespace, pattern) -> int:
 
         cell = open_sim_cell(seed=args.seed, board=True)
         devices, view_joints, planning = cell.devices, cell.board_view_joints, NOMINAL_CAM2FLANGE
-        settings = RoutineSettings(settle_s=0.0)  # the simulated arm stands still the moment it arrives
+        # the simulated arm stands still the moment it arrives
+        settings = RoutineSettings(settle_s=0.0, workspace=cell.config.motion.workspace())
     else:
         from cell.assembly import open_devices
         from cell.config import load_config
 
-        cell = devices = open_devices(load_config(args.config))
+        config = load_config(args.config)
+        cell = devices = open_devices(config)
         # The arm's pose now is the taught board view; the current hand-eye file only plans the poses.
-        view_joints, planning, settings = devices.arm.joints(), devices.cam2flange, RoutineSettings()
+        view_joints, planning = devices.arm.joints(), devices.cam2flange
+        settings = RoutineSettings(workspace=config.motion.workspace())
     try:
         capture = run_routine(devices.arm, devices.camera, devices.kinematics, devices.camera_model, pattern,
                               view_joints, planning, args.poses, seed=args.seed, settings=settings)

@@ -6,6 +6,7 @@ import pytest
 
 from cell import planning
 from cell.errors import Unreachable
+from motion.joint_path import JOINT_PATH_STEP, joint_move_samples
 from motion.kinematics import Kinematics
 from motion.pose import angle_between, frame_with_z, se3_from_rt
 
@@ -174,10 +175,10 @@ def test_path_clearance_allows_front_and_tunnel_only(kin):
     assert "pile front" in planning.path_clearance(kin, off[None], 0.55, reel, axis)
     # with the front deeper than the flange and the TCP, anything is clear
     assert planning.path_clearance(kin, off[None], 0.80, reel, axis) is None
-    samples = planning.joint_move_samples(q_pre, off)
+    samples = joint_move_samples(q_pre, off)
     np.testing.assert_allclose(samples[0], q_pre)
     np.testing.assert_allclose(samples[-1], off)
-    assert np.max(np.abs(np.diff(samples, axis=0))) <= planning.JOINT_PATH_STEP + 1e-12
+    assert np.max(np.abs(np.diff(samples, axis=0))) <= JOINT_PATH_STEP + 1e-12
 
 
 def test_view_distance_backs_off_for_deep_reels():
