@@ -1,7 +1,8 @@
 """The reel paper's contour method: a dark closed contour around the core.
 
-The working copy is thresholded at a level taken from its histogram (Otsu's split), dark pixels
-being the core; if no proper contour appears the image is blurred further and tried again. A
+The coarse copy of the image (:attr:`vision.edges.WorkImage.coarse`, about 480p) is thresholded
+at a level taken from its histogram (Otsu's split), dark pixels being the core; if no proper
+contour appears the image is blurred further and tried again. A
 proper contour encloses an area in the recipe's range and its least-squares ellipse has a
 "goodness" (mean distance of the contour points to the fit) below the recipe's ``max_goodness``.
 Contour points on the image border are left out of the fit (a core partly out of frame).
@@ -22,13 +23,14 @@ BLUR_SIGMAS = (0.0, 1.5, 3.0)  # px of the working copy, one per round of blurri
 
 def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
     """Ellipses of proper dark contours, full-resolution px (empty when none is found)."""
-    f = work.scale
-    h, w = work.small.shape
+    f = 1.0 / work.coarse_factor
+    small = work.coarse
+    h, w = small.shape
     lo, hi = recipe.min_contour_area_px2 * f * f, recipe.max_contour_area_px2 * f * f
     # the inner border of an outer-border range is smaller by the radius ratio squared
     lo *= recipe.radius_ratio ** 2
     for sigma in BLUR_SIGMAS:
-        img = work.small if sigma == 0 else cv2.GaussianBlur(work.small, (0, 0), sigma)
+        img = small if sigma == 0 else cv2.GaussianBlur(small, (0, 0), sigma)
         level, binary = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY_INV + cv2.THRESH_OTSU)
         contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
         found = []

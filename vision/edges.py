@@ -1,4 +1,4 @@
-"""The working copy and the one edge extraction the edge methods (RBrown, Hough) share.
+"""The working copies and the one edge extraction the edge methods (RBrown, Hough) share.
 
 The edge methods work on a copy of the image resized to 480 rows (the paper's 480p). Canny's
 thresholds are tuned until at least ``min_feat`` solid edges of ``min_edge_size_px`` appear, then
@@ -46,20 +46,53 @@ class EdgeMap:
 
 @dataclass
 class WorkImage:
-    """A full-resolution image, its camera, the 480p working copy and (lazily) its edges."""
+    """A full-resolution image, its 480p working copy, a coarse copy and (lazily) the edges.
+
+    The 480p copy (area-averaged, :data:`WORK_ROWS` rows) is what the edge methods work on; the
+    coarse copy (area-averaged by an integer factor, at most :data:`WORK_ROWS` rows) is the
+    contour method's, about five times cheaper to make (OpenCV's area resize is fast for integer
+    factors only). Both are made on first use.
+    """
 
     full: np.ndarray
-    small: np.ndarray
-    scale: float  # working-copy px per full-resolution px
+    _copies: dict = field(default_factory=dict)
     _edges: dict = field(default_factory=dict)
 
     @classmethod
     def of(cls, image: np.ndarray) -> "WorkImage":
-        h, w = image.shape
-        scale = WORK_ROWS / h if h > WORK_ROWS else 1.0
-        small = image if scale == 1.0 else cv2.resize(image, (round(w * scale), WORK_ROWS),
-                                                      interpolation=cv2.INTER_AREA)
-        return cls(image, small, small.shape[0] / h)
+        return cls(image)
+
+    @property
+    def scale(self) -> float:
+        """Working-copy px per full-resolution px."""
+        h = self.full.shape[0]
+        return WORK_ROWS / h if h > WORK_ROWS else 1.0
+
+    @property
+    def small(self) -> np.ndarray:
+        """The 480p working copy, uint8."""
+        if "small" not in self._copies:
+            h, w = self.full.shape
+            self._copies["small"] = self.full if self.scale == 1.0 else cv2.resize(
+                self.full, (round(w * self.scale), WORK_ROWS), interpolation=cv2.INTER_AREA)
+        return self._copies["small"]
+
+    @property
+    def coarse_factor(self) -> int:
+        """Full-resolution px per coarse-copy px (an integer)."""
+        return max(1, int(np.ceil(self.full.shape[0] / WORK_ROWS)))
+
+    @property
+    def coarse(self) -> np.ndarray:
+        """The full image area-averaged over ``coarse_factor`` squared px blocks (the last partial
+        row and column of blocks left out), uint8; coarse px (u, v) covers full px
+        ``[k u, k u + k)``."""
+        if "coarse" not in self._copies:
+            k = self.coarse_factor
+            h, w = self.full.shape
+            self._copies["coarse"] = self.full if k == 1 else cv2.resize(
+                self.full[: h - h % k, : w - w % k], (w // k, h // k), interpolation=cv2.INTER_AREA)
+        return self._copies["coarse"]
 
     def edges(self, recipe: Recipe) -> EdgeMap:
         """The shared edge map (computed once per image and recipe settings)."""

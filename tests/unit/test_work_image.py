@@ -1,0 +1,34 @@
+"""The working copies of an image: the 480p copy for the edge methods, the coarse copy for contours."""
+
+import numpy as np
+
+from vision.edges import WORK_ROWS, WorkImage
+
+
+def _image(h=1544, w=2064, seed=3):
+    return np.random.default_rng(seed).integers(0, 256, size=(h, w), dtype=np.uint8)
+
+
+def test_coarse_copy_is_the_block_mean_over_an_integer_factor():
+    img = _image()
+    work = WorkImage.of(img)
+    k = work.coarse_factor
+    assert k == 4 and work.coarse.shape == (1544 // 4, 2064 // 4)
+    blocks = img[: 1544 // k * k, : 2064 // k * k].reshape(1544 // k, k, 2064 // k, k).mean(axis=(1, 3))
+    assert np.abs(work.coarse.astype(float) - blocks).max() <= 0.5 + 1e-9
+
+
+def test_coarse_copy_leaves_out_a_partial_last_block():
+    img = _image(1003, 1501)
+    work = WorkImage.of(img)
+    assert work.coarse_factor == 3 and work.coarse.shape == (1003 // 3, 1501 // 3)
+    assert np.isclose(float(work.coarse[0, 0]), img[:3, :3].mean(), atol=0.5)
+
+
+def test_small_copy_has_work_rows_and_the_scale_maps_to_it():
+    img = _image()
+    work = WorkImage.of(img)
+    assert work.small.shape[0] == WORK_ROWS
+    assert np.isclose(work.scale * img.shape[0], WORK_ROWS)
+    small_img = _image(400, 600)
+    assert WorkImage.of(small_img).small is small_img and WorkImage.of(small_img).coarse is small_img
