@@ -2,10 +2,15 @@
 
 The coarse copy of the image (:attr:`vision.edges.WorkImage.coarse`, about 480p) is thresholded
 at a level taken from its histogram (Otsu's split), dark pixels being the core; if no proper
-contour appears the image is blurred further and tried again. A
-proper contour encloses an area in the recipe's range and its least-squares ellipse has a
-"goodness" (mean distance of the contour points to the fit) below the recipe's ``max_goodness``.
-Contour points on the image border are left out of the fit (a core partly out of frame).
+contour appears the image is blurred further and tried again. A proper contour encloses an area
+in the recipe's range and its least-squares ellipse has a "goodness" (mean distance of the
+contour points to the fit) below the recipe's ``max_goodness``. Contour points on the image
+border are left out of the fit (a core partly out of frame).
+
+When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
+(a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
+the smallest hole, which cuts strips narrower than the disc and leaves the hole as it is, and each
+contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse.
 """
 
 from __future__ import annotations
@@ -14,15 +19,49 @@ import cv2
 import numpy as np
 
 from vision.edges import WorkImage
-from vision.ellipse import Ellipse, ellipse_from_conic
+from vision.ellipse import Ellipse, ellipse_from_conic, sampson_distance
 from vision.fits import fit_direct, goodness
 from vision.recipes import Recipe
 
 BLUR_SIGMAS = (0.0, 1.5, 3.0)  # px of the working copy, one per round of blurring
+ARCS = 16                 # pieces a contour is cut into for the trimmed fit
+MIN_KEPT_ARCS = 7         # of them, the fewest a trimmed fit may keep
+TRIMMED_GOODNESS_PX = 0.8  # mean distance of the kept pieces to their fit, px of the working copy
+OPEN_SHARE = 0.4          # opening disc radius over the smallest hole's semi-minor axis
+MIN_TRIM_POINTS = 60      # shortest contour worth trimming, px of the working copy
+
+
+def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
+    """Conic of the ellipse on most of an ordered contour ``pts`` (N, 2) px, or None.
+
+    The contour is cut into :data:`ARCS` pieces along its length; the piece farthest (on average)
+    from the direct fit to the pieces kept is dropped and the rest refitted, until the kept pieces
+    lie within :data:`TRIMMED_GOODNESS_PX` of their fit, as long as at least :data:`MIN_KEPT_ARCS`
+    remain. The pieces dropped are the dark occluder's or the background's that merged with the
+    core's dark inside in the thresholded image.
+    """
+    arcs = np.array_split(np.arange(len(pts)), ARCS)
+    keep = list(range(ARCS))
+    while len(keep) >= MIN_KEPT_ARCS:
+        sel = np.concatenate([arcs[i] for i in keep])
+        coeffs = fit_direct(pts[sel])
+        if coeffs is None:
+            return None
+        d = sampson_distance(coeffs, pts)
+        if d[sel].mean() <= TRIMMED_GOODNESS_PX:
+            return coeffs
+        keep.pop(int(np.argmax([d[arcs[i]].mean() for i in keep])))
+    return None
+
+
+def _off_border(c: np.ndarray, w: int, h: int) -> np.ndarray:
+    """Points (N, 2) of an OpenCV contour ``c`` that are not on the border of a ``w`` x ``h`` image."""
+    pts = c.reshape(-1, 2).astype(np.float64)
+    return pts[(pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)]
 
 
 def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
-    """Ellipses of proper dark contours, full-resolution px (empty when none is found)."""
+    """Ellipses of proper dark contours (else of trimmed ones), full-resolution px (empty when none)."""
     f = 1.0 / work.coarse_factor
     small = work.coarse
     h, w = small.shape
@@ -40,9 +79,7 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
             area = cv2.contourArea(c)
             if not lo <= area <= hi:
                 continue
-            pts = c.reshape(-1, 2).astype(np.float64)
-            inside = (pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)
-            pts = pts[inside]
+            pts = _off_border(c, w, h)
             coeffs = fit_direct(pts)
             e = None if coeffs is None else ellipse_from_conic(coeffs)
             if e is None:
@@ -52,4 +89,21 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
             found.append(e.scaled(1.0 / f))
         if found:
             return found
-    return []
+        if sigma == 0:
+            first_binary = binary
+    # no proper contour: the dark inside merged with an occluder or the background (module docstring)
+    hole_semi_minor = recipe.min_major_axis_px * recipe.radius_ratio * recipe.min_aspect_ratio / 2.0 * f
+    r = max(1, int(OPEN_SHARE * hole_semi_minor))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    contours, _ = cv2.findContours(cv2.morphologyEx(first_binary, cv2.MORPH_OPEN, disc), cv2.RETR_LIST,
+                                   cv2.CHAIN_APPROX_NONE)
+    found = []
+    for c in contours:
+        if len(c) < MIN_TRIM_POINTS or cv2.contourArea(c) < lo:
+            continue
+        pts = _off_border(c, w, h)
+        coeffs = None if len(pts) < MIN_TRIM_POINTS else trimmed_fit(pts)
+        e = None if coeffs is None else ellipse_from_conic(coeffs)
+        if e is not None and lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
+            found.append(e.scaled(1.0 / f))
+    return found
