@@ -10,7 +10,9 @@ border are left out of the fit (a core partly out of frame).
 When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
 (a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
 the smallest hole, which cuts strips narrower than the disc and leaves the hole as it is, and each
-contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse.
+contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, or,
+when none holds, the fits of its single arcs between corners (:func:`arc_fits`: a wide occluder
+stays merged with the hole, but its edges meet the hole's in corners).
 """
 
 from __future__ import annotations
@@ -28,7 +30,10 @@ ARCS = 16                 # pieces a contour is cut into for the trimmed fit
 MIN_KEPT_ARCS = 7         # of them, the fewest a trimmed fit may keep
 TRIMMED_GOODNESS_PX = 0.8  # mean distance of the kept pieces to their fit, px of the working copy
 OPEN_SHARE = 0.4          # opening disc radius over the smallest hole's semi-minor axis
-MIN_TRIM_POINTS = 60      # shortest contour worth trimming, px of the working copy
+MIN_TRIM_POINTS = 60      # shortest contour worth trimming (and shortest arc fitted), px of the working copy
+CORNER_STEP = 4           # px along the contour over which its turning is measured
+CORNER_RAD = np.deg2rad(35.0)  # a turn sharper than this is a corner (an occluder's edge meets the hole)
+MIN_ARC_SHARE = 0.3       # of its ellipse's perimeter, the shortest arc whose fit counts
 
 
 def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
@@ -52,6 +57,50 @@ def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
             return coeffs
         keep.pop(int(np.argmax([d[arcs[i]].mean() for i in keep])))
     return None
+
+
+def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
+    """Conics of the ellipses on single arcs of an ordered contour ``pts`` (N, 2) px.
+
+    The contour is cut at its corners (turns sharper than :data:`CORNER_RAD` over
+    :data:`CORNER_STEP` px: where an occluder's edge meets the hole's) and at gaps (points left out
+    on the image border); an arc of at least :data:`MIN_TRIM_POINTS` points that lies within
+    :data:`TRIMMED_GOODNESS_PX` of its direct fit and covers at least :data:`MIN_ARC_SHARE` of that
+    ellipse's perimeter gives its fit. Longest arcs first.
+    """
+    n, k = len(pts), CORNER_STEP
+    if n < max(MIN_TRIM_POINTS, 3 * k):
+        return []
+    ahead = np.roll(pts, -k, axis=0) - pts
+    behind = pts - np.roll(pts, k, axis=0)
+    cos = (ahead * behind).sum(axis=1) / np.maximum(np.hypot(*ahead.T) * np.hypot(*behind.T), 1e-12)
+    step = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
+    cut = (cos < np.cos(CORNER_RAD)) | (step > 2.0)  # a contour steps by 1 or sqrt(2) px
+    if not cut.any():
+        return []
+    start = int(np.argmax(cut))  # walk from a cut so no arc wraps round the end of the array
+    order = np.roll(np.arange(n), -start)
+    arcs, run = [], []
+    for i in order:
+        if cut[i]:
+            if len(run) >= MIN_TRIM_POINTS:
+                arcs.append(np.array(run))
+            run = []
+        else:
+            run.append(i)
+    if len(run) >= MIN_TRIM_POINTS:
+        arcs.append(np.array(run))
+    out = []
+    for arc in sorted(arcs, key=len, reverse=True):
+        coeffs = fit_direct(pts[arc])
+        e = None if coeffs is None else ellipse_from_conic(coeffs)
+        if e is None or sampson_distance(coeffs, pts[arc]).mean() > TRIMMED_GOODNESS_PX:
+            continue
+        a, b = e.axes_px[0] / 2.0, e.axes_px[1] / 2.0
+        perimeter = np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
+        if len(arc) >= MIN_ARC_SHARE * perimeter:
+            out.append(coeffs)
+    return out
 
 
 def _off_border(c: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -102,8 +151,11 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
         if len(c) < MIN_TRIM_POINTS or cv2.contourArea(c) < lo:
             continue
         pts = _off_border(c, w, h)
-        coeffs = None if len(pts) < MIN_TRIM_POINTS else trimmed_fit(pts)
-        e = None if coeffs is None else ellipse_from_conic(coeffs)
-        if e is not None and lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
-            found.append(e.scaled(1.0 / f))
+        if len(pts) < MIN_TRIM_POINTS:
+            continue
+        trimmed = trimmed_fit(pts)
+        for coeffs in [trimmed] if trimmed is not None else arc_fits(pts):
+            e = ellipse_from_conic(coeffs)
+            if e is not None and lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
+                found.append(e.scaled(1.0 / f))
     return found

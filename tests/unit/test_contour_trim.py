@@ -18,3 +18,21 @@ def test_trimmed_fit_drops_the_pieces_of_a_merged_occluder():
     assert np.allclose(e.axes_px, (120, 90), atol=1.0)
     # a ragged contour (no piece on an ellipse within the tolerance) gives none
     assert trimmed_fit(hole + rng.normal(0, 4.0, hole.shape)) is None
+
+
+def test_arc_fits_take_the_hole_arc_between_an_occluders_corners():
+    from vision.contour import arc_fits
+    rng = np.random.default_rng(5)
+    # the hole cut by a post: 60 % of the ellipse, closed by the post's straight edge (two corners)
+    t = np.linspace(0.3 * np.pi, 1.5 * np.pi, 400)  # contour points about 0.9 px apart
+    arc = np.column_stack([300 + 90 * np.cos(t), 200 + 70 * np.sin(t)])
+    edge = np.linspace(arc[-1], arc[0], 200)[1:-1]
+    pts = np.vstack([arc, edge]) + rng.normal(0, 0.15, (598, 2))
+    fits = arc_fits(pts)
+    assert fits, "the hole's arc gives an ellipse"
+    e = ellipse_from_conic(fits[0])
+    assert np.allclose(e.center_px, (300, 200), atol=1.0)
+    assert np.allclose(e.axes_px, (180, 140), atol=2.0)
+    # a short arc (a fifth of its ellipse) is not enough to go by
+    short = np.vstack([arc[:100], np.linspace(arc[99], arc[0], 80)[1:-1]])
+    assert arc_fits(short) == []
