@@ -8,6 +8,10 @@ through the camera model and the image is checked for an edge there: the annulus
 shows a step along the normals, close to the predicted curve, all round. The border is decided
 only when exactly one partner shows such an edge and the other clearly does not; otherwise it is
 undecided (the detection is then "not found").
+
+Also here: the checks of what lies round a border once its pose is known (the dark hole inside
+the inner border, the evenly lit annulus, the winding's look) and which inner-border points are
+clear of the lit tube wall.
 """
 
 from __future__ import annotations
@@ -212,3 +216,37 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     if off > max_off:
         return f"the core's annulus is uneven at {off:.0%} of the angles (a border is off)"
     return None
+
+
+WALL_SLOPE_MAX = 0.09    # tan of the largest outward angle of a ray past the inner border (about 5 deg)
+                         # whose view of the tube wall behind it is grazing, hence dark
+
+
+def clear_of_wall(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose,
+                  max_slope: float = WALL_SLOPE_MAX) -> np.ndarray:
+    """Which inner-border points are clear of the lit tube wall, by ``pose`` (of the core's face).
+
+    Looking into the tube, where the camera ray past the inner border heads outwards (away from
+    the axis) it meets the tube wall right behind the border, lit by the ring light the more
+    squarely the steeper it heads out: there the border is the face against the wall, a weak step
+    of either sign, and the wall's far edge (lit wall against the dark deep inside) is a stronger
+    one a little inside it, which a refinement may take for the border. Where the ray heads
+    inwards, or outwards at a slope below ``max_slope`` (the wall then seen grazing, dark), the
+    border is the face against the dark inside: a clean step.
+
+    Parameters
+    ----------
+    points_ideal : ndarray (N, 2)
+        Inner-border points, ideal px.
+
+    Returns
+    -------
+    ndarray (N,) bool
+    """
+    rays = np.column_stack([points_ideal, np.ones(len(points_ideal))]) @ np.linalg.inv(K).T
+    on_face = rays * ((pose.center @ pose.normal) / (rays @ pose.normal))[:, None]
+    radial = on_face - pose.center
+    radial -= np.outer(radial @ pose.normal, pose.normal)
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    slope = (rays * radial).sum(axis=1) / (rays @ pose.normal)
+    return slope < max_slope

@@ -5,7 +5,8 @@ envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 48
 candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
 border (outer or inner) identified by its concentric partner, the other border refined too, the
 circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
-the envelope's, with its radius free) and gated: recipe ranges, fit, pose uncertainty, axis
+the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
+only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
 against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
 faint outer borders) and the winding's look. Which of the two pose solutions is real is told
 by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. The first
@@ -24,13 +25,14 @@ import pinocchio as pin
 from calibration.camera_info import CameraModel
 from cell.errors import InputError
 from motion.pose import frame_with_z
-from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence, hole_reason,
-                           partner_ellipse, winding_reason)
+from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence,
+                           clear_of_wall, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_poses, fit_concentric, mean_pose,
                                 pose_spread, separation)
 from vision.contour import contour_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
+from vision.faint import refine_faint
 from vision.gating import Accepted, axis_reason, fit_reason, select_one, shape_reason, spread_reason
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
@@ -53,6 +55,10 @@ PARTNER_SUPPORT = 0.3   # the other border counts when this share of it refines
 OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (both_borders)
 FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of the core's (the inner
                          # border taken for the outer one is 10 % off)
+FAINT_WINDOW = 0.4       # of the gap to the inner border: half-width of the faint outer border's search
+INNER_AGREEMENT_RAD = np.deg2rad(4.0)  # the inner border's own axis and the two borders' (both_borders): a
+                                       # gross check, the lit tube wall biases the former by up to ~3.5 deg
+MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 
 
 @dataclass(frozen=True)
@@ -170,7 +176,12 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     # the other border: its concentric partner, refined too when it is there
     partner = partner_ellipse(pose, outer_r, ratio if border == "outer" else 1.0 / ratio, camera)
     gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0 if partner is not None else 0.0
-    other = None if partner is None else refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
+    if partner is None:
+        other = None
+    elif recipe.both_borders and border == "inner":  # the faint outer border, near where the inner one puts it
+        other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)))
+    else:
+        other = refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
     if other is not None and (other.residual_px > recipe.max_residual_px or other.support < PARTNER_SUPPORT):
         other = None
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
@@ -220,11 +231,14 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     """Both borders fitted to one circle pose with the faint outer border's radius free, or why not.
 
     A faint outer border's edge sits a little off its true radius, so it gives the axis by its
-    shape and leaves the distance to the inner border's known radius. The fit must hold both
-    borders' points (RMS below the recipe's residual), put the outer border within
-    :data:`FAINT_RADIUS_REL` of its radius (the inner border taken for the outer is 10 % off), and
-    its axis must agree within :data:`OUTER_AGREEMENT_RAD` with the outer border's own closed-form
-    pose (the inner border's own pose is not asked: the lit tube wall beside it biases its shape).
+    shape and leaves the distance to the inner border's known radius. Of the inner border only
+    the points clear of the lit tube wall (:func:`vision.border.clear_of_wall`, by the inner
+    border's own pose) are fitted: beside the wall the refinement may follow the wall's far edge
+    instead. The fit must hold both borders' points (RMS below the recipe's residual), put the
+    outer border within :data:`FAINT_RADIUS_REL` of its radius (the inner border taken for the
+    outer is 10 % off), and its axis must agree within :data:`OUTER_AGREEMENT_RAD` with the outer
+    border's own closed-form pose and within :data:`INNER_AGREEMENT_RAD` with the inner border's
+    (a gross check only: the lit wall biases the inner border's shape).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -232,7 +246,10 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     if start is None:
         return None, f"inner border: {why}"
     start = CirclePose(start.center * ratio, start.normal)
-    fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal, ratio * outer_r)], camera.K,
+    clear = clear_of_wall(ref_i.points_ideal, camera.K, start)
+    if clear.sum() < MIN_CLEAR_POINTS:
+        return None, "too little of the inner border is clear of the lit tube wall"
+    fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal[clear], ratio * outer_r)], camera.K,
                          start, free=0)
     if fit is None or fit.rms_px > recipe.max_residual_px:
         return None, "the borders do not fit one circle pose"
@@ -246,6 +263,10 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     if ang > OUTER_AGREEMENT_RAD:
         return None, (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
                       f"(limit {np.rad2deg(OUTER_AGREEMENT_RAD):.1f} deg)")
+    ang = float(np.arccos(np.clip(start.normal @ fit.pose.normal, -1.0, 1.0)))
+    if ang > INNER_AGREEMENT_RAD:
+        return None, (f"the inner border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
+                      f"(limit {np.rad2deg(INNER_AGREEMENT_RAD):.1f} deg)")
     return fit, ""
 
 

@@ -1,0 +1,102 @@
+"""Refinement of a faint border near a predicted curve, without asking it to converge on its own.
+
+The outer envelope's outer core border is the core's face against the film's, whose radial
+streaks are brighter than the face at some angles and darker at others: only a part of the
+border shows a step of the dominant sign, and :func:`vision.refine.refine`, which iterates its
+fit until it stops moving, wanders on such a sparse, noisy arc and gives up. Here the border's
+place is known to a few px from its concentric partner (the strong inner border), so along the
+normals of the predicted curve only the normals whose whole window steps with the dominant sign
+(the film darker than the face there, not a streak) are taken, the strongest step of that sign
+on each is located to sub-pixel, the points are fitted robustly, the window is narrowed round
+that fit once, and the undistorted points are fitted as in :func:`vision.refine.refine`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from calibration.camera_info import CameraModel
+from vision.ellipse import Ellipse
+from vision.fits import fit_geometric, geometric_covariance, robust_fit
+from vision.refine import NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles
+
+NARROW_PX = 2.5      # half-width of the second pass round the first fit, px
+MIN_POINTS = 20
+STEP_SHARE = 0.3     # a normal's total step across the window, of the median one, for it to count
+PEAK_SHARE = 0.35    # a normal's strongest step, of the median one (as vision.refine keeps them)
+
+
+def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tuple[np.ndarray, float]:
+    """Sub-pixel points of the strongest step of the dominant sign along the normals of ``curve``.
+
+    A normal counts when its strongest step stands :data:`vision.refine.NOISE_SIGMAS` robust
+    sigmas above the derivative's noise and :data:`PEAK_SHARE` of the median strongest step, and
+    the intensity change across its whole window has the dominant sign and :data:`STEP_SHARE` of
+    the median change (a normal across a bright streak, or with no border on it, does not).
+
+    Returns
+    -------
+    points (K, 2), contrast
+        Image px; the median step, grey levels per px, signed (> 0 brighter outside).
+    """
+    base, normal, offsets, deriv = edge_profiles(image, curve, half_width, NORMALS)
+    if len(base) == 0:
+        return np.zeros((0, 2)), 0.0
+    strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
+    polarity = 1.0 if np.median(strongest) >= 0 else -1.0
+    d = deriv * polarity
+    k = np.argmax(d, axis=1)
+    rows = np.arange(len(d))
+    peak = d[rows, k]
+    noise = 1.4826 * float(np.median(np.abs(d - np.median(d, axis=1, keepdims=True))))
+    good = (peak > max(NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
+    if not good.any():
+        return np.zeros((0, 2)), 0.0
+    change = d.sum(axis=1) * STEP_PX
+    good &= (change > STEP_SHARE * max(float(np.median(change[good])), 0.0)) & (peak > PEAK_SHARE * np.median(peak))
+    rows, k = rows[good], k[good]
+    y0, y1, y2 = d[rows, k - 1], d[rows, k], d[rows, k + 1]
+    den = y0 - 2 * y1 + y2
+    shift = np.where(np.abs(den) > 1e-12, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
+    s = offsets[k] + np.clip(shift, -0.5, 0.5) * STEP_PX
+    contrast = polarity * float(np.median(peak[good])) if good.any() else 0.0
+    return base[rows] + normal[rows] * s[:, None], contrast
+
+
+def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, half_width: float
+                 ) -> Refined | None:
+    """Refine a faint border near ``predicted`` (full-resolution image px).
+
+    Parameters
+    ----------
+    half_width : float
+        Half-length of the first window along the normals, px: below the distance to any other
+        border (the concentric partner), above the uncertainty of ``predicted``.
+
+    Returns
+    -------
+    Refined or None
+        As :func:`vision.refine.refine`; None when too few normals show the border.
+    """
+    e = predicted
+    for width in (half_width, min(NARROW_PX, half_width)):
+        pts, contrast = dominant_steps(image, e, width)
+        if len(pts) < MIN_POINTS:
+            return None
+        fit = robust_fit(pts)
+        if fit is None:
+            return None
+        e, keep = fit
+        pts = pts[keep]
+    ideal_pts = camera.undistort_pixels(pts)
+    fit = robust_fit(ideal_pts)
+    if fit is None:
+        return None
+    start, keep = fit
+    ideal_pts = ideal_pts[keep]
+    geo = fit_geometric(ideal_pts, start)
+    if geo is None:
+        return None
+    ideal, rms = geo
+    return Refined(image=e, ideal=ideal, residual_px=rms, support=len(ideal_pts) / NORMALS, contrast=contrast,
+                   points_ideal=ideal_pts, cov=geometric_covariance(ideal_pts, ideal))
