@@ -150,20 +150,99 @@ def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, K: np.ndarray,
-                     pts: np.ndarray) -> np.ndarray:
+                     pts: np.ndarray, d_normal: np.ndarray, d_center: np.ndarray, d_radii: np.ndarray | None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """First-order geometric distance, px, of image points ``pts`` (N, 2) to the images of the
-    concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``.
+    concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``,
+    and its Jacobian (N, P) over P parameters that move the normal by ``d_normal`` (P, 3), the
+    centre by ``d_center`` (P, 3) and each point's radius by ``d_radii`` (P, N) (or None: fixed).
 
     The image conic of a circle of radius r is ``Hi.T diag(1, 1, -r^2) Hi`` with ``Hi`` the inverse
-    of the plane's homography ``K [x y c]``; with ``u = Hi p`` its value is ``u0^2 + u1^2 - r^2 u2^2``.
+    of the plane's homography ``H = K [x y c]``; with ``u = Hi p`` its value is
+    ``q = u0^2 + u1^2 - r^2 u2^2`` and the distance ``q / |grad q|``. The circle does not depend on
+    how the in-plane axes x, y turn, so a change ``dn`` of the normal moves them by
+    ``-(x . dn) n`` and ``-(y . dn) n``; with ``dHi = -Hi dH Hi`` every change of centre or normal is
+    ``dHi = a b^T``, ``du = a (b . p)``.
     """
     x, y = _plane_basis(normal)
     Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
     u = pts @ Hi[:, :2].T + Hi[:, 2]
     r2 = radii * radii
-    q = u[:, 0] ** 2 + u[:, 1] ** 2 - r2 * u[:, 2] ** 2
-    g = 2.0 * (u[:, :1] * Hi[0, :2] + u[:, 1:2] * Hi[1, :2] - (r2 * u[:, 2])[:, None] * Hi[2, :2])
-    return q / np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
+    D = np.column_stack([np.ones_like(r2), np.ones_like(r2), -r2])  # diag(1, 1, -r^2) per point
+    Du = D * u
+    q = (Du * u).sum(axis=1)
+    g = 2.0 * (Du @ Hi[:, :2])
+    norm_g = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
+    res = q / norm_g
+    P = np.column_stack([pts, np.ones(len(pts))])
+    HiK = Hi @ K
+    # per parameter, the normal's change: a = Hi K n, b = (x . dn) Hi[0] + (y . dn) Hi[1];
+    # the centre's: a = -Hi K dc, b = Hi[2]
+    a = np.concatenate([np.broadcast_to(HiK @ normal, d_normal.shape), -(d_center @ HiK.T)])  # (2P, 3)
+    b = np.concatenate([np.outer(d_normal @ x, Hi[0]) + np.outer(d_normal @ y, Hi[1]),
+                        np.broadcast_to(Hi[2], d_center.shape)])
+    s = P @ b.T  # (N, 2P): du = a s
+    Dua = Du @ a.T
+    npar = len(d_normal)
+    dq = 2.0 * (s * Dua)
+    dg = 2.0 * (s.T[:, :, None] * (D @ (a[:, :, None] * Hi[None, :, :2])) + Dua.T[:, :, None] * b[:, None, :2])
+    dq = dq[:, :npar] + dq[:, npar:]
+    dg = dg[:npar] + dg[npar:]  # (P, N, 2)
+    if d_radii is not None:
+        dr2 = 2.0 * radii * d_radii  # (P, N)
+        dq -= (dr2 * u[:, 2] ** 2).T
+        dg -= 2.0 * (dr2 * u[:, 2])[:, :, None] * Hi[2, :2]
+    J = dq / norm_g[:, None] - res[:, None] * np.einsum("nk,pnk->np", g, dg) / norm_g[:, None] ** 2
+    return res, J
+
+
+SOFT_L1_SCALE_PX = 0.7   # residual beyond which a point's weight falls off (soft-L1 loss)
+GN_MAX_ITERATIONS = 30
+GN_TOL = 1e-8            # relative cost decrease or scaled step below which the fit has converged
+
+
+def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Minimise ``sum(rho(r(p)^2))`` from ``p = 0`` with the soft-L1 loss
+    ``rho(z) = 2 f^2 (sqrt(1 + z / f^2) - 1)``, by iteratively reweighted Gauss-Newton.
+
+    ``residuals(p)`` gives ``r`` (M,) and its Jacobian (M, npar). A step that raises the cost is
+    halved, and one that cannot lower it ends the fit. Converged when the cost falls by less than
+    :data:`GN_TOL` of itself or the step, in units of ``x_scale`` (npar,: the parameters' typical
+    sizes), is below :data:`GN_TOL` of the parameters' (scipy's ``ftol`` and ``xtol``). Returns
+    the solution (npar,), its raw residuals (M,) and the Jacobian scaled as scipy's
+    ``least_squares`` reports it for this loss (rows times ``(1 + r^2 / f^2)^(-3/4)``, so that
+    ``J^T J`` is the Gauss-Newton Hessian of the cost), or None when it does not converge.
+    """
+    def cost(r):
+        return float(np.sum(np.sqrt(1.0 + (r / f_scale) ** 2) - 1.0))
+
+    def result(p, r, J):
+        return p, r, J * ((1.0 + (r / f_scale) ** 2) ** -0.75)[:, None]
+
+    p = np.zeros(len(x_scale))
+    r, J = residuals(p)
+    c0 = cost(r)
+    for _ in range(GN_MAX_ITERATIONS):
+        Jw = J / np.sqrt(1.0 + (r / f_scale) ** 2)[:, None]  # rows times rho'(r^2)
+        try:
+            step = -np.linalg.solve(Jw.T @ J, Jw.T @ r)
+        except np.linalg.LinAlgError:
+            return None
+        for _ in range(6):
+            r_new, J_new = residuals(p + step)
+            c_new = cost(r_new)
+            if c_new <= c0:
+                break
+            step = step / 2.0
+        else:
+            return result(p, r, J)  # no step lowers the cost: at the minimum
+        small_step = np.linalg.norm(step / x_scale) <= GN_TOL * (GN_TOL + np.linalg.norm(p / x_scale))
+        small_fall = c0 - c_new <= GN_TOL * c_new
+        p, r, J, c0 = p + step, r_new, J_new, c_new
+        if small_step or small_fall:
+            return result(p, r, J)
+    return None
 
 
 @dataclass(frozen=True)
@@ -194,10 +273,9 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
 
     Minimises the first-order geometric distances of all points to the circles' images over the
     centre (3) and the normal (2, a small rotation of the start's), with a soft-L1 loss so stray
-    points count little; the spread is Gauss-Newton's covariance at the solution.
+    points count little (:func:`_robust_gauss_newton`); the spread is Gauss-Newton's covariance at
+    the solution.
     """
-    from scipy.optimize import least_squares
-
     n0 = start.normal
     e1, e2 = _plane_basis(n0)
     z = float(np.linalg.norm(start.center))
@@ -205,31 +283,34 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     npar = 5 if free is None else 6
 
     def unpack(p):
-        w = p[0] * e1 + p[1] * e2
-        n = n0 + w
+        nn = n0 + p[0] * e1 + p[1] * e2
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
-        return start.center + p[2:5] * z * 1e-3, n / np.linalg.norm(n), radii
+        return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
 
     pts_all = np.concatenate([pts for pts, _ in borders])
     owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
+    d_center = np.zeros((npar, 3))
+    d_center[2:5] = np.eye(3) * z * 1e-3
+    d_radii = None
+    if free is not None:
+        d_radii = np.zeros((npar, len(pts_all)))
+        d_radii[5] = np.where(owner == free, borders[free][1], 0.0)
 
     def residuals(p):
-        c, n, radii = unpack(p)
-        return _circles_sampson(c, n, np.asarray(radii)[owner], K, pts_all)
+        c, n, radii, length = unpack(p)
+        d_normal = np.zeros((npar, 3))
+        d_normal[0] = (e1 - n * (n @ e1)) / length
+        d_normal[1] = (e2 - n * (n @ e2)) / length
+        return _circles_sampson(c, n, np.asarray(radii)[owner], K, pts_all, d_normal, d_center, d_radii)
 
-    try:
-        sol = least_squares(residuals, np.zeros(npar), loss="soft_l1", f_scale=0.7, method="trf",
-                            x_scale=np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][:npar]), max_nfev=60)
-    except (ValueError, np.linalg.LinAlgError):
+    sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][:npar]), SOFT_L1_SCALE_PX)
+    if sol is None:
         return None
-    if not sol.success and sol.status <= 0:
-        return None
-    c, n, radii = unpack(sol.x)
+    x, r, J = sol
+    c, n, radii, _ = unpack(x)
     if c[2] <= 0 or min(radii) <= 0:
         return None
-    r = sol.fun
     m = len(r)
-    J = sol.jac
     try:
         cov = np.linalg.inv(J.T @ J)[:5, :5] * float((r ** 2).sum()) / max(m - npar, 1)
     except np.linalg.LinAlgError:

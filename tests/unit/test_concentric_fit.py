@@ -1,0 +1,50 @@
+"""The concentric two-border pose fit: its analytic Jacobian and its robust Gauss-Newton solve."""
+
+import numpy as np
+
+from vision.circle_pose import CirclePose, _circles_sampson, fit_concentric, ring_points
+
+K = np.array([[3486.0, 0.0, 1032.0], [0.0, 3486.0, 772.0], [0.0, 0.0, 1.0]])
+
+
+def _border_points(pose, radii, n, noise, rng):
+    out = []
+    for r in radii:
+        uv = (K @ ring_points(pose, np.array([r]), n).T).T
+        out.append(uv[:, :2] / uv[:, 2:] + rng.normal(0.0, noise, (n, 2)))
+    return out
+
+
+def test_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(2)
+    for normal in ([0.2, -0.3, 1.0], [0.95, 0.1, 0.3]):  # both branches of the in-plane basis
+        n = np.asarray(normal) / np.linalg.norm(normal)
+        c = np.array([0.02, -0.01, 0.5])
+        pts = np.vstack(_border_points(CirclePose(c, n), (0.0425, 0.0385), 50, 1.0, rng))
+        radii = np.r_[np.full(50, 0.0425), np.full(50, 0.0385)]
+        d_normal = rng.normal(size=(3, 3))
+        d_normal -= np.outer(d_normal @ n, n)
+        d_center = rng.normal(size=(3, 3)) * 1e-3
+        d_radii = np.zeros((3, 100))
+        d_radii[2, :50] = 0.0425
+        r0, J = _circles_sampson(c, n, radii, K, pts, d_normal, d_center, d_radii)
+        h = 1e-7
+        for k in range(3):
+            nk = (n + h * d_normal[k]) / np.linalg.norm(n + h * d_normal[k])
+            r1, _ = _circles_sampson(c + h * d_center[k], nk, radii + h * d_radii[k], K, pts, d_normal, d_center,
+                                     d_radii)
+            assert np.allclose(J[:, k], (r1 - r0) / h, rtol=1e-4, atol=1e-5 * np.abs(J).max())
+
+
+def test_fit_recovers_the_pose_past_stray_points_and_frees_a_radius():
+    rng = np.random.default_rng(7)
+    n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
+    truth = CirclePose(np.array([0.02, -0.01, 0.5]), n)
+    outer, inner = _border_points(truth, (0.0425 * 1.01, 0.0385), 330, 0.3, rng)
+    outer[:20] += 8.0  # a few stray edge points
+    start = CirclePose(truth.center + 0.001, n)
+    fit = fit_concentric([(outer, 0.0425), (inner, 0.0385)], K, start, free=0)
+    assert np.linalg.norm(fit.pose.center - truth.center) < 2e-4
+    assert np.degrees(np.arccos(min(1.0, fit.pose.normal @ n))) < 0.2
+    assert abs(fit.radii[0] / 0.0425 - 1.01) < 0.003 and fit.radii[1] == 0.0385
+    assert fit.spread.axis < np.deg2rad(0.2)
