@@ -10,9 +10,10 @@ border are left out of the fit (a core partly out of frame).
 When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
 (a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
 the smallest hole, which cuts strips narrower than the disc and leaves the hole as it is, and each
-contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, or,
-when none holds, the fits of its single arcs between corners (:func:`arc_fits`: a wide occluder
-stays merged with the hole, but its edges meet the hole's in corners).
+contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, and
+the fits of its arcs between corners, single or in pairs (:func:`arc_fits`: a wide occluder stays
+merged with the hole, but its edges meet the hole's in corners, and it may leave an arc of the hole
+on either side of it).
 """
 
 from __future__ import annotations
@@ -60,13 +61,13 @@ def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
 
 
 def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
-    """Conics of the ellipses on single arcs of an ordered contour ``pts`` (N, 2) px.
+    """Conics of the ellipses on single arcs, or pairs of arcs, of an ordered contour ``pts`` (N, 2) px.
 
     The contour is cut at its corners (turns sharper than :data:`CORNER_RAD` over
     :data:`CORNER_STEP` px: where an occluder's edge meets the hole's) and at gaps (points left out
-    on the image border); an arc of at least :data:`MIN_TRIM_POINTS` points that lies within
-    :data:`TRIMMED_GOODNESS_PX` of its direct fit and covers at least :data:`MIN_ARC_SHARE` of that
-    ellipse's perimeter gives its fit. Longest arcs first.
+    on the image border); an arc of at least :data:`MIN_TRIM_POINTS` points, or two such arcs
+    together, that lie within :data:`TRIMMED_GOODNESS_PX` of their direct fit and cover at least
+    :data:`MIN_ARC_SHARE` of that ellipse's perimeter give their fit. Most points first.
     """
     n, k = len(pts), CORNER_STEP
     if n < max(MIN_TRIM_POINTS, 3 * k):
@@ -90,8 +91,10 @@ def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
             run.append(i)
     if len(run) >= MIN_TRIM_POINTS:
         arcs.append(np.array(run))
+    # single arcs and pairs of arcs (the hole's on both sides of an occluder), the most points first
+    pieces = [a for a in arcs] + [np.concatenate([a, b]) for i, a in enumerate(arcs) for b in arcs[i + 1:]]
     out = []
-    for arc in sorted(arcs, key=len, reverse=True):
+    for arc in sorted(pieces, key=len, reverse=True):
         coeffs = fit_direct(pts[arc])
         e = None if coeffs is None else ellipse_from_conic(coeffs)
         if e is None or sampson_distance(coeffs, pts[arc]).mean() > TRIMMED_GOODNESS_PX:
@@ -154,7 +157,7 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
         if len(pts) < MIN_TRIM_POINTS:
             continue
         trimmed = trimmed_fit(pts)
-        for coeffs in [trimmed] if trimmed is not None else arc_fits(pts):
+        for coeffs in ([trimmed] if trimmed is not None else []) + arc_fits(pts):
             e = ellipse_from_conic(coeffs)
             if e is not None and lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
                 found.append(e.scaled(1.0 / f))

@@ -36,3 +36,18 @@ def test_arc_fits_take_the_hole_arc_between_an_occluders_corners():
     # a short arc (a fifth of its ellipse) is not enough to go by
     short = np.vstack([arc[:100], np.linspace(arc[99], arc[0], 80)[1:-1]])
     assert arc_fits(short) == []
+
+
+def test_arc_fits_join_the_hole_arcs_on_both_sides_of_an_occluder():
+    from vision.contour import arc_fits
+    rng = np.random.default_rng(9)
+    # a post across the middle of the hole: two arcs of a quarter each, joined by the post's edges
+    left = np.linspace(0.6 * np.pi, 1.4 * np.pi, 180)
+    right = np.linspace(-0.4 * np.pi, 0.4 * np.pi, 180)
+    ell = lambda t: np.column_stack([300 + 90 * np.cos(t), 200 + 70 * np.sin(t)])  # noqa: E731
+    a, b = ell(left), ell(right)
+    pts = np.vstack([a, np.linspace(a[-1], b[0], 160)[1:-1], b, np.linspace(b[-1], a[0], 160)[1:-1]])
+    pts = pts + rng.normal(0, 0.15, pts.shape)
+    e = ellipse_from_conic(arc_fits(pts)[0])  # the pair: most points
+    assert np.allclose(e.center_px, (300, 200), atol=0.5)
+    assert np.allclose(e.axes_px, (180, 140), atol=4.0)  # the minor axis is least seen from the major ends
