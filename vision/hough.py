@@ -25,6 +25,8 @@ PARTNERS = 3               # partners kept per seed
 PAIR_TANGENT = np.deg2rad(8.0)   # tangents of the two ends within this of each other and of the axis normal
 MIN_VOTE_RATE = 0.35       # of the perimeter's points (at the voters' point density)
 BIN_PX = 1.0
+COARSE_SHARE = 4           # the coarse vote uses one voter in this many ...
+FINE_PAIRS = 40            # ... and at least this many of its best pairs (or 5 %) are voted again by all
 MAX_ELLIPSES = 2
 
 
@@ -42,19 +44,33 @@ def _perimeter(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], rng: np.random.Generator
            ) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j) that may be the ends of a major axis: right distance, parallel tangents,
-    both perpendicular to the axis; up to :data:`PARTNERS` per random seed point."""
+    both perpendicular to the axis; up to :data:`PARTNERS` per random seed point.
+
+    A seed's partners by tangent are one run of the points sorted by tangent angle (modulo pi, the
+    sorted angles repeated one period either side for the wrap), so only those are measured.
+    """
     n = len(pts)
     s = rng.choice(n, size=min(SEEDS, n), replace=False)
-    d = pts[None, :, :] - pts[s, None, :]
-    dist2 = d[..., 0] ** 2 + d[..., 1] ** 2
+    t = np.remainder(tangent, np.pi)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    wrapped = np.concatenate([ts - np.pi, ts, ts + np.pi])
+    lo = np.searchsorted(wrapped, t[s] - PAIR_TANGENT, side="left")
+    hi = np.searchsorted(wrapped, t[s] + PAIR_TANGENT, side="right")
+    counts = hi - lo
+    bi = np.repeat(np.arange(len(s)), counts)
+    pj = np.tile(order, 3)[np.repeat(lo, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)]
+    d = pts[pj] - pts[s[bi]]
+    dist2 = d[:, 0] ** 2 + d[:, 1] ** 2
     ok = (dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2)
-    ok &= _angle_diff(tangent[None, :], tangent[s, None]) <= PAIR_TANGENT
-    bi, pj = np.nonzero(ok)
+    bi, pj, d = bi[ok], pj[ok], d[ok]
     if bi.size == 0:
         return bi, pj
-    axis = np.arctan2(d[bi, pj, 1], d[bi, pj, 0])
+    axis = np.arctan2(d[:, 1], d[:, 0])
     keep = _angle_diff(axis, tangent[s[bi]] + np.pi / 2) <= PAIR_TANGENT
     bi, pj = bi[keep], pj[keep]
+    first = np.lexsort((pj, bi))  # seed by seed, partners by index: the order the sampling below sees
+    bi, pj = bi[first], pj[first]
     # at most PARTNERS per seed, chosen at random
     order = rng.permutation(bi.size)
     bi, pj = bi[order], pj[order]
@@ -65,6 +81,33 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     rank[srt] = np.arange(bi.size) - np.repeat(start, counts)
     sel = rank < PARTNERS
     return s[bi[sel]], pj[sel]
+
+
+def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray, vdens: float,
+          aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Vote rate (share of the perimeter's points) and semi-minor axis, px, of the best peak of each
+    candidate major axis (centre (P, 2), semi-major ``a`` (P,), angle ``th`` (P,)), by ``voters`` (V, 2)
+    at ``vdens`` points per px of edge."""
+    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+    qx = voters[None, :, 0] - centre[:, 0, None]
+    qy = voters[None, :, 1] - centre[:, 1, None]
+    x = c * qx + sn * qy
+    y = -sn * qx + c * qy
+    u2 = (x / a[:, None]) ** 2
+    valid = (u2 < 0.9) & (x * x + y * y <= (a * a)[:, None])
+    b = np.sqrt(y * y / np.maximum(1.0 - u2, 1e-9))
+    lo = aspect_range[0] * a
+    nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / BIN_PX)) + 3
+    idx = np.floor((b - lo[:, None]) / BIN_PX).astype(np.int64)
+    valid &= (idx >= 0) & (b <= aspect_range[1] * a[:, None] + BIN_PX) & (idx < nb - 1)
+    rows = np.broadcast_to(np.arange(len(a))[:, None], idx.shape)
+    acc = np.bincount((rows[valid] * nb + idx[valid]), minlength=len(a) * nb).reshape(len(a), nb).astype(float)
+    acc = acc[:, :-1] + acc[:, 1:]  # two-bin window: a peak split between bins
+    k = np.argmax(acc, axis=1)
+    votes = acc[np.arange(len(a)), k]
+    bb = lo + (k + 1.0) * BIN_PX
+    # the voting region |x| < sqrt(0.9) a covers about 80% of the perimeter
+    return votes / (0.8 * vdens * _perimeter(a, bb)), bb
 
 
 def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float],
@@ -90,31 +133,16 @@ def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, flo
     if i.size == 0:
         return None
     voters = pts if n <= VOTE_POINTS else pts[rng.choice(n, size=VOTE_POINTS, replace=False)]
-    vdens = density * len(voters) / n
     centre = (pts[i] + pts[j]) / 2.0
     dd = pts[j] - pts[i]
     a = np.hypot(dd[:, 0], dd[:, 1]) / 2.0
     th = np.arctan2(dd[:, 1], dd[:, 0])
-    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-    qx = voters[None, :, 0] - centre[:, 0, None]
-    qy = voters[None, :, 1] - centre[:, 1, None]
-    x = c * qx + sn * qy
-    y = -sn * qx + c * qy
-    u2 = (x / a[:, None]) ** 2
-    valid = (u2 < 0.9) & (x * x + y * y <= (a * a)[:, None])
-    b = np.sqrt(y * y / np.maximum(1.0 - u2, 1e-9))
-    lo = aspect_range[0] * a
-    nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / BIN_PX)) + 3
-    idx = np.floor((b - lo[:, None]) / BIN_PX).astype(np.int64)
-    valid &= (idx >= 0) & (b <= aspect_range[1] * a[:, None] + BIN_PX) & (idx < nb - 1)
-    rows = np.broadcast_to(np.arange(len(a))[:, None], idx.shape)
-    acc = np.bincount((rows[valid] * nb + idx[valid]), minlength=len(a) * nb).reshape(len(a), nb).astype(float)
-    acc = acc[:, :-1] + acc[:, 1:]  # two-bin window: a peak split between bins
-    k = np.argmax(acc, axis=1)
-    votes = acc[np.arange(len(a)), k]
-    bb = lo + (k + 1.0) * BIN_PX
-    # the voting region |x| < sqrt(0.9) a covers about 80% of the perimeter
-    rate = votes / (0.8 * vdens * _perimeter(a, bb))
+    # coarse to fine: every pair voted by a quarter of the voters, the best ones again by all
+    few = voters[::COARSE_SHARE]
+    rate, _ = _vote(centre, a, th, few, density * len(few) / n, aspect_range)
+    top = np.argsort(-rate, kind="stable")[:max(FINE_PAIRS, len(rate) // 20)]
+    centre, a, th = centre[top], a[top], th[top]
+    rate, bb = _vote(centre, a, th, voters, density * len(voters) / n, aspect_range)
     best = int(np.argmax(rate))
     if rate[best] < MIN_VOTE_RATE:
         return None

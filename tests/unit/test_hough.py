@@ -1,0 +1,62 @@
+"""The randomized Hough transform's pair search and coarse-to-fine vote on drawn ellipses."""
+
+import numpy as np
+import pytest
+
+from vision import hough
+from vision.ellipse import Ellipse
+
+
+def _edge_points(e: Ellipse, n: int, rng, noise: float = 0.2):
+    """Points (n, 2) on ``e`` with their tangent angles (n,), rad, and some noise."""
+    t = rng.uniform(0.0, 2 * np.pi, n)
+    a, b = e.axes_px[0] / 2, e.axes_px[1] / 2
+    th = np.deg2rad(e.angle_deg)
+    c, s = np.cos(th), np.sin(th)
+    x, y = a * np.cos(t), b * np.sin(t)
+    pts = np.column_stack([e.center_px[0] + c * x - s * y, e.center_px[1] + s * x + c * y])
+    dx, dy = -a * np.sin(t), b * np.cos(t)
+    tangent = np.arctan2(s * dx + c * dy, c * dx - s * dy)
+    return pts + rng.normal(0.0, noise, pts.shape), tangent + rng.normal(0.0, 0.01, n)
+
+
+def _brute_force_pairs(pts, tangent, seeds, a_range):
+    out = set()
+    for i in seeds:
+        d = pts - pts[i]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        axis = np.arctan2(d[:, 1], d[:, 0])
+        ok = (dist >= 2 * a_range[0]) & (dist <= 2 * a_range[1])
+        ok &= hough._angle_diff(tangent, tangent[i]) <= hough.PAIR_TANGENT
+        ok &= hough._angle_diff(axis, tangent[i] + np.pi / 2) <= hough.PAIR_TANGENT
+        out |= {(int(i), int(j)) for j in np.nonzero(ok)[0]}
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pairs_are_exactly_the_brute_force_ones(seed, monkeypatch):
+    """With no cap on partners per seed, the tangent-sorted search finds every pair the definition allows."""
+    rng = np.random.default_rng(seed)
+    pts, tangent = _edge_points(Ellipse((200.0, 150.0), (160.0, 110.0), 30.0), 600, rng)
+    clutter = rng.uniform(0, 400, (300, 2))
+    pts, tangent = np.vstack([pts, clutter]), np.concatenate([tangent, rng.uniform(-np.pi, np.pi, 300)])
+    monkeypatch.setattr(hough, "PARTNERS", 10**6)
+    i, j = hough._pairs(pts, tangent, (50.0, 100.0), np.random.default_rng(seed))
+    seeds = np.random.default_rng(seed).choice(len(pts), size=min(hough.SEEDS, len(pts)), replace=False)
+    assert len(i) > 0
+    assert set(zip(i.tolist(), j.tolist())) == _brute_force_pairs(pts, tangent, seeds, (50.0, 100.0))
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_search_finds_the_ellipse_among_clutter(seed):
+    rng = np.random.default_rng(seed)
+    truth = Ellipse((210.0, 160.0), (170.0, 120.0), 25.0)
+    pts, tangent = _edge_points(truth, 900, rng)
+    pts = np.vstack([pts, rng.uniform(0, 420, (900, 2))])
+    tangent = np.concatenate([tangent, rng.uniform(-np.pi, np.pi, 900)])
+    found = hough.hough_search(pts, tangent, (60.0, 110.0), (0.5, 1.0), np.random.default_rng(seed))
+    assert found is not None
+    e, rate, inliers = found
+    assert np.hypot(*np.subtract(e.center_px, truth.center_px)) < 2.0
+    assert abs(e.axes_px[0] - truth.axes_px[0]) < 3.0 and abs(e.axes_px[1] - truth.axes_px[1]) < 3.0
+    assert rate >= hough.MIN_VOTE_RATE and inliers[:900].mean() > 0.8 and inliers[900:].mean() < 0.1
