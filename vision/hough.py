@@ -60,13 +60,14 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     counts = hi - lo
     bi = np.repeat(np.arange(len(s)), counts)
     pj = np.tile(order, 3)[np.repeat(lo, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)]
-    d = pts[pj] - pts[s[bi]]
-    dist2 = d[:, 0] ** 2 + d[:, 1] ** 2
-    ok = (dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2)
-    bi, pj, d = bi[ok], pj[ok], d[ok]
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()  # contiguous: gathers from 1-D arrays are the cheap ones
+    dx, dy = x[pj] - x[s[bi]], y[pj] - y[s[bi]]
+    dist2 = dx * dx + dy * dy
+    ok = np.flatnonzero((dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2))
+    bi, pj, dx, dy = bi[ok], pj[ok], dx[ok], dy[ok]
     if bi.size == 0:
         return bi, pj
-    axis = np.arctan2(d[:, 1], d[:, 0])
+    axis = np.arctan2(dy, dx)
     keep = _angle_diff(axis, tangent[s[bi]] + np.pi / 2) <= PAIR_TANGENT
     bi, pj = bi[keep], pj[keep]
     first = np.lexsort((pj, bi))  # seed by seed, partners by index: the order the sampling below sees
