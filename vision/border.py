@@ -172,7 +172,9 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     """Why the winding round the core does not look like this reel type's, or None.
 
     The darker fifth of a band of winding just outside the core (1.15 to 1.35 outer radii) over
-    the annulus's median brightness must lie in ``[lo, hi]`` (either may be None).
+    the annulus's median brightness must lie in ``[lo, hi]`` (either may be None). Angles where the
+    annulus itself is dark (below :data:`COVERED` of its median: a strap or a post across the
+    core) are left out of both: what lies over the core there is not the winding.
     """
     if lo is None and hi is None:
         return None
@@ -180,12 +182,20 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     gap = outer_radius - ri
     annulus = _ring_samples(image, pose, ri + gap * np.array([0.4, 0.5, 0.6]), camera)
     winding = _ring_samples(image, pose, outer_radius * np.array([1.15, 1.25, 1.35]), camera)
+    seen = np.isfinite(annulus).any(axis=0)
+    per_angle = np.full(annulus.shape[1], np.nan)
+    per_angle[seen] = np.nanmedian(annulus[:, seen], axis=0)
+    clear = seen & (per_angle >= COVERED * (np.nanmedian(per_angle) if seen.any() else np.inf))
+    annulus, winding = annulus[:, clear], winding[:, clear]
     if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
         return "too little of the winding in the image to tell the reel type"
     r = float(np.nanpercentile(winding, 20)) / max(float(np.nanmedian(annulus)), 1.0)
     if (lo is not None and r < lo) or (hi is not None and r > hi):
         return f"the winding does not look like this reel type's (brightness ratio {r:.2f})"
     return None
+
+
+COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check)
 
 
 ANNULUS_BAND = 0.2        # an annulus sample off its median by more than this share is not the face

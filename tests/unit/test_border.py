@@ -1,9 +1,10 @@
 """Which core border: concentric partner edges, and the dark hole inside the inner border."""
 
+import cv2
 import numpy as np
 import pytest
 
-from vision.border import annulus_reason, border_evidence, hole_reason, partner_ellipse, winding_reason
+from vision.border import _ring_samples, annulus_reason, border_evidence, hole_reason, partner_ellipse, winding_reason
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses
 from vision.refine import refine
 
@@ -67,6 +68,29 @@ def test_the_winding_tells_the_reel_type(core):
     assert winding_reason(image, MODEL, right, RO, RATIO, 1.2, None) is None
     assert "reel type" in winding_reason(image, MODEL, right, RO, RATIO, None, 1.25)
     assert winding_reason(image, MODEL, right, RO, RATIO, None, None) is None
+
+
+def _strapped(image, truth, width_px=240, level=20):
+    """``image`` with a dark strap ``width_px`` wide across the core's centre (as a strap over a reel)."""
+    out = image.copy()
+    c = MODEL.project(truth.translation[None, :])[0]
+    d = np.array([np.cos(0.7), np.sin(0.7)]) * 3000
+    cv2.line(out, tuple(np.round(c - d).astype(int)), tuple(np.round(c + d).astype(int)), level, width_px)
+    return out
+
+
+def test_a_strap_across_the_core_does_not_hide_the_winding(core):
+    """A strap over a quarter of the winding band's angles makes its darker fifth dark; those angles,
+    dark on the annulus too, are left out, so a paper-like winding still passes and a film-like one still fails."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    strapped = _strapped(image, truth).astype(np.float32)
+    winding = _ring_samples(strapped, right, RO * np.array([1.15, 1.25, 1.35]), MODEL)
+    annulus = _ring_samples(strapped, right, RO * RATIO + RO * (1 - RATIO) * np.array([0.4, 0.5, 0.6]), MODEL)
+    assert np.nanpercentile(winding, 20) < 1.2 * np.nanmedian(annulus)  # the plain statistic would refuse
+    assert winding_reason(strapped, MODEL, right, RO, RATIO, 1.2, None) is None
+    film = _strapped(draw_core(truth, np.random.default_rng(7), levels=(12, 90, 80)), truth).astype(np.float32)
+    assert "reel type" in winding_reason(film, MODEL, right, RO, RATIO, 1.2, None)
 
 
 def test_the_annulus_is_even_only_where_the_pose_puts_it_right(core):
