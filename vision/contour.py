@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from vision.edges import WorkImage
-from vision.ellipse import Ellipse, ellipse_from_conic, sampson_distance
+from vision.ellipse import Ellipse, ellipse_from_conic, perimeter, sampson_distance
 from vision.fits import fit_direct, goodness
 from vision.recipes import Recipe
 
@@ -99,9 +99,7 @@ def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
         e = None if coeffs is None else ellipse_from_conic(coeffs)
         if e is None or sampson_distance(coeffs, pts[arc]).mean() > TRIMMED_GOODNESS_PX:
             continue
-        a, b = e.axes_px[0] / 2.0, e.axes_px[1] / 2.0
-        perimeter = np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
-        if len(arc) >= MIN_ARC_SHARE * perimeter:
+        if len(arc) >= MIN_ARC_SHARE * perimeter(e.axes_px[0] / 2.0, e.axes_px[1] / 2.0):
             out.append(coeffs)
     return out
 

@@ -57,6 +57,11 @@ class Ellipse:
         return (self.center_px[0], self.center_px[1], self.axes_px[0] / 2, self.axes_px[1] / 2, self.angle_deg)
 
 
+def perimeter(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | float:
+    """Ramanujan's approximation of the perimeter of an ellipse of semi-axes ``a``, ``b`` (same units)."""
+    return np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
+
+
 def conic_matrix(coeffs: np.ndarray) -> np.ndarray:
     """Symmetric 3x3 matrix of the conic vector ``(A, B, C, D, E, F)``."""
     A, B, C, D, E, F = np.asarray(coeffs, dtype=float)

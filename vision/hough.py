@@ -5,8 +5,10 @@ of edge points is tried as the ends of the major axis, which fixes the centre, s
 angle; every other edge point within the semi-major axis of the centre then votes for the one
 semi-minor axis that puts it on the ellipse, and a peak holding enough of the perimeter is an
 ellipse. Pairs are restricted by the expected size, and by the tangents: at the ends of the major
-axis both tangents are parallel and perpendicular to the axis. Found ellipses' points are removed
-(flagged) before the next search. Sampling is seeded, so the result is reproducible.
+axis both tangents are parallel and perpendicular to the axis. The vote runs coarse to fine: every
+pair is voted by a quarter of the voters, and only its best pairs again by all of them. Found
+ellipses' points are removed (flagged) before the next search. Sampling is seeded, so the result
+is reproducible.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from vision.edges import WorkImage
-from vision.ellipse import Ellipse
+from vision.ellipse import Ellipse, perimeter
 from vision.rbrown import fits_recipe
 from vision.recipes import Recipe
 
@@ -34,11 +36,6 @@ def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Difference of line angles modulo pi, in [0, pi/2]."""
     d = np.abs(np.remainder(a - b, np.pi))
     return np.minimum(d, np.pi - d)
-
-
-def _perimeter(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Ramanujan's approximation of the perimeter of semi-axes ``a``, ``b``."""
-    return np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
 
 
 def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], rng: np.random.Generator
@@ -108,7 +105,7 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
     votes = acc[np.arange(len(a)), k]
     bb = lo + (k + 1.0) * BIN_PX
     # the voting region |x| < sqrt(0.9) a covers about 80% of the perimeter
-    return votes / (0.8 * vdens * _perimeter(a, bb)), bb
+    return votes / (0.8 * vdens * perimeter(a, bb)), bb
 
 
 def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float],
