@@ -8,7 +8,9 @@ circle pose solved (closed form, then fitted to both borders at once; a faint ou
 the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
 only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
 against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
-faint outer borders) and the winding's look. Which of the two pose solutions is real is told
+faint outer borders), the winding's look and, for faint outer borders, the tube's far end
+(:mod:`vision.far_end`). A faint border's candidate that does not settle under the refinement
+is refined as the faint partner is (:mod:`vision.faint`). Which of the two pose solutions is real is told
 by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. The first
 method that leaves exactly one core, with no other core seen, wins. Any doubt gives
 ``found=False`` with the reason.
@@ -33,6 +35,7 @@ from vision.contour import contour_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
+from vision.far_end import far_end_reason
 from vision.gating import Accepted, axis_reason, fit_reason, select_one, shape_reason, spread_reason
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
@@ -158,6 +161,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         return None, as_outer[0]
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     ref = refine(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
+    if ref is None and recipe.both_borders:  # a faint, patchy border that does not settle on its own
+        ref = refine_faint(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
     if ref is None:
         return None, "no ellipse on the full-resolution edges"
     why = fit_reason(ref.residual_px, ref.support, recipe)
@@ -217,6 +222,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)
     why = why or winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
                                 recipe.winding_ratio_max)
+    if not why and recipe.both_borders:  # the faint border's pose, checked through the tube's length
+        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
     if why:
         return None, why
     why = spread_reason(spread, recipe)

@@ -8,7 +8,9 @@ place is known to a few px from its concentric partner (the strong inner border)
 normals of the predicted curve only the normals whose whole window steps with the dominant sign
 (the film darker than the face there, not a streak) are taken, the strongest step of that sign
 on each is located to sub-pixel, the points are fitted robustly, the window is narrowed round
-that fit once, and the undistorted points are fitted as in :func:`vision.refine.refine`.
+that fit once, and the undistorted points are fitted as in :func:`vision.refine.refine`. The
+envelope's inner border, patchy beside the lit tube wall, is refined so too when it does not
+settle under :func:`vision.refine.refine` (the partner, pose and tube checks then decide).
 """
 
 from __future__ import annotations

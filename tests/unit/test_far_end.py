@@ -1,0 +1,46 @@
+"""The tube's far end tells an axis a few degrees off."""
+
+import cv2
+import numpy as np
+
+from vision.circle_pose import CirclePose, ring_points
+from vision.far_end import far_end_reason, near_share, tilted
+
+from test_vision_methods import MODEL, _view
+
+RI, T = 0.0385, 0.1
+
+
+def _tube_view(truth, rng):
+    """A core face with its hole: the lit tube wall inside, dark beyond the tube's far end."""
+    pose = CirclePose(truth.translation, truth.rotation[:, 2])
+    img = np.full((MODEL.height, MODEL.width), 100, np.uint8)
+    front = np.zeros_like(img)
+    far = np.zeros_like(img)
+    cv2.fillPoly(front, [np.round(MODEL.project(ring_points(pose, np.array([RI]), 360))).astype(np.int32)], 255)
+    far_pose = CirclePose(pose.center + T * pose.normal, pose.normal)
+    cv2.fillPoly(far, [np.round(MODEL.project(ring_points(far_pose, np.array([RI]), 360))).astype(np.int32)], 255)
+    img[front > 0] = 60                    # the lit wall seen through the hole
+    img[(front > 0) & (far > 0)] = 5       # beyond the far end
+    img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)
+    return pose, img
+
+
+def test_the_far_end_is_where_the_true_axis_puts_it():
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(5))
+    assert near_share(img, MODEL, pose, RI, T) > 0.8
+    assert far_end_reason(img, MODEL, pose, RI, T) is None
+
+
+def test_an_axis_three_degrees_off_is_refused():
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(6))
+    off = tilted(pose, np.deg2rad(3.0), 1.0)
+    assert near_share(img, MODEL, off, RI, T) < 0.3
+    assert "far end" in far_end_reason(img, MODEL, off, RI, T)
+
+
+def test_a_tilt_keeps_the_centre_and_turns_the_normal():
+    pose = CirclePose(np.array([0.01, 0.0, 0.5]), np.array([0.0, 0.0, 1.0]))
+    t = tilted(pose, np.deg2rad(2.0), 0.3)
+    assert np.allclose(t.center, pose.center)
+    assert np.isclose(np.degrees(np.arccos(t.normal @ pose.normal)), 2.0)
