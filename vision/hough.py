@@ -26,6 +26,9 @@ SEEDS = 300                # first points tried per search
 PARTNERS = 3               # partners kept per seed
 PAIR_TANGENT = np.deg2rad(8.0)   # tangents of the two ends within this of each other and of the axis normal
 MIN_VOTE_RATE = 0.35       # of the perimeter's points (at the voters' point density)
+MIN_VOTE_RATE_FAINT = 0.28  # for reels whose both borders must refine (the outer envelope): its inner
+                            # border shows on little more than half its perimeter beside the lit tube
+                            # wall, and a candidate must pass the both-borders checks
 BIN_PX = 1.0
 COARSE_SHARE = 4           # the coarse vote uses one voter in this many ...
 FINE_PAIRS = 40            # ... and at least this many of its best pairs (or 5 %) are voted again by all
@@ -109,8 +112,8 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
 
 
 def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float],
-                 aspect_range: tuple[float, float], rng: np.random.Generator, density: float = 1.0
-                 ) -> tuple[Ellipse, float, np.ndarray] | None:
+                 aspect_range: tuple[float, float], rng: np.random.Generator, density: float = 1.0,
+                 min_rate: float = MIN_VOTE_RATE) -> tuple[Ellipse, float, np.ndarray] | None:
     """The best ellipse of one search: (ellipse, vote rate, inlier mask of ``pts``) or None.
 
     Parameters
@@ -123,6 +126,8 @@ def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, flo
         Minor over major range.
     density : float
         Edge points per px of edge length (below 1 after subsampling).
+    min_rate : float
+        Smallest vote rate (share of the perimeter's points) of an ellipse.
     """
     n = len(pts)
     if n < 20:
@@ -142,7 +147,7 @@ def hough_search(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, flo
     centre, a, th = centre[top], a[top], th[top]
     rate, bb = _vote(centre, a, th, voters, density * len(voters) / n, aspect_range)
     best = int(np.argmax(rate))
-    if rate[best] < MIN_VOTE_RATE:
+    if rate[best] < min_rate:
         return None
     ctr, a, b, th = centre[best], a[best], bb[best], th[best]
     if b > a:
@@ -170,9 +175,10 @@ def hough_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
     # the inner border of the smallest core up to the outer border of the largest
     a_range = (recipe.min_major_axis_px * recipe.radius_ratio * f / 2.0, recipe.max_major_axis_px * f / 2.0)
     aspect_range = (recipe.min_aspect_ratio, recipe.max_aspect_ratio)
+    min_rate = MIN_VOTE_RATE_FAINT if recipe.both_borders else MIN_VOTE_RATE
     out = []
     for _ in range(MAX_ELLIPSES):
-        found = hough_search(pts, tan, a_range, aspect_range, rng, density)
+        found = hough_search(pts, tan, a_range, aspect_range, rng, density, min_rate)
         if found is None:
             break
         e, _, inl = found
