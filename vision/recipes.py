@@ -140,7 +140,9 @@ _BUILTIN = {
                      methods=("hough", "rbrown"), prefer="smaller",
                      min_major_axis_px=300.0, max_major_axis_px=1000.0, min_aspect_ratio=0.7,
                      max_aspect_ratio=1.0, min_edge_size_px=100.0, sigma0=4.0, min_feat=4, both_borders=True,
-                     winding_ratio_max=1.25),
+                     winding_ratio_max=1.25,
+                     min_support=0.45),  # its inner border shows on little more than half its perimeter
+                                         # beside the lit tube wall; both borders and the far end check it
 }
 
 
