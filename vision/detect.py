@@ -10,7 +10,8 @@ only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose
 against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
 faint outer borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`). A faint border's candidate that does not settle under the refinement
-is refined as the faint partner is (:mod:`vision.faint`). Which of the two pose solutions is real is told
+is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
+the far end, not only not contradicted. Which of the two pose solutions is real is told
 by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. The first
 method that leaves exactly one core, with no other core seen, wins. Any doubt gives
 ``found=False`` with the reason.
@@ -61,6 +62,8 @@ FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of t
 FAINT_WINDOW = 0.4       # of the gap to the inner border: half-width of the faint outer border's search
 INNER_AGREEMENT_RAD = np.deg2rad(4.0)  # the inner border's own axis and the two borders' (both_borders): a
                                        # gross check, the lit tube wall biases the former by up to ~3.5 deg
+UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement settles needs its far end to
+                               # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 
 
@@ -161,7 +164,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         return None, as_outer[0]
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     ref = refine(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
-    if ref is None and recipe.both_borders:  # a faint, patchy border that does not settle on its own
+    unsettled = ref is None and recipe.both_borders
+    if unsettled:  # a faint, patchy border that does not settle on its own: weaker evidence
         ref = refine_faint(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
     if ref is None:
         return None, "no ellipse on the full-resolution edges"
@@ -223,7 +227,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     why = why or winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
                                 recipe.winding_ratio_max)
     if not why and recipe.both_borders:  # the faint border's pose, checked through the tube's length
-        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
+        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
+                             UNSETTLED_FAR_END_SHARE if unsettled else None)
     if why:
         return None, why
     why = spread_reason(spread, recipe)

@@ -92,11 +92,17 @@ BETTER_BY = 0.4      # ... this much more than the pose does contradicts the pos
 
 
 def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
-                   thickness: float) -> str | None:
-    """Why the tube's far end says the axis of ``pose`` is off, or None (also when it cannot tell)."""
+                   thickness: float, min_share: float | None = None) -> str | None:
+    """Why the tube's far end says the axis of ``pose`` is off, or None (also when it cannot tell).
+
+    With ``min_share`` the far end must also confirm the pose: show, and lie where the pose puts
+    it on at least that share of its visible rim (for a pose from weaker evidence).
+    """
     base = near_share(image, camera, pose, inner_radius, thickness)
     if base is None:
-        return None
+        return None if min_share is None else "too little of the tube's far end shows to confirm the pose"
+    if min_share is not None and base < min_share:
+        return f"the tube's far end confirms the pose on {base:.0%} of it (at least {min_share:.0%} wanted)"
     best, best_tilt = base, 0.0
     for tilt in TILTS_DEG:
         for az in np.arange(AZIMUTHS) * (2 * np.pi / AZIMUTHS):

@@ -44,3 +44,16 @@ def test_a_tilt_keeps_the_centre_and_turns_the_normal():
     t = tilted(pose, np.deg2rad(2.0), 0.3)
     assert np.allclose(t.center, pose.center)
     assert np.isclose(np.degrees(np.arccos(t.normal @ pose.normal)), 2.0)
+
+
+def test_a_pose_from_weaker_evidence_needs_the_far_end_to_confirm_it():
+    """With ``min_share`` the far end must show where the pose puts it, not merely not contradict it."""
+    truth = _view(0.6, 20.0, 0.5)
+    pose, img = _tube_view(truth, np.random.default_rng(7))
+    assert far_end_reason(img, MODEL, pose, RI, T, min_share=0.3) is None  # the right axis is confirmed
+    off = tilted(pose, np.deg2rad(1.5), 2.0)  # too close for the veto's 2-5 deg tilts to beat clearly
+    share = near_share(img, MODEL, off, RI, T)
+    assert share < 0.3
+    assert "confirms the pose on" in far_end_reason(img, MODEL, off, RI, T, min_share=0.3)
+    blank = np.full_like(img, 100.0)  # no tube inside: nothing to confirm with
+    assert far_end_reason(blank, MODEL, pose, RI, T, min_share=0.3) is not None
