@@ -19,8 +19,9 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
-from vision.fits import fit_geometric, geometric_covariance, robust_fit
-from vision.refine import NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles
+from vision.fits import robust_fit
+from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, refined_from_points,
+                           subpixel_offsets)
 
 NARROW_PX = 2.5      # half-width of the second pass round the first fit, px
 MIN_POINTS = 20
@@ -57,10 +58,7 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tupl
     change = d.sum(axis=1) * STEP_PX
     good &= (change > STEP_SHARE * max(float(np.median(change[good])), 0.0)) & (peak > PEAK_SHARE * np.median(peak))
     rows, k = rows[good], k[good]
-    y0, y1, y2 = d[rows, k - 1], d[rows, k], d[rows, k + 1]
-    den = y0 - 2 * y1 + y2
-    shift = np.where(np.abs(den) > 1e-12, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
-    s = offsets[k] + np.clip(shift, -0.5, 0.5) * STEP_PX
+    s = subpixel_offsets(d, rows, k, offsets)
     contrast = polarity * float(np.median(peak[good])) if good.any() else 0.0
     return base[rows] + normal[rows] * s[:, None], contrast
 
@@ -90,15 +88,4 @@ def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, hal
             return None
         e, keep = fit
         pts = pts[keep]
-    ideal_pts = camera.undistort_pixels(pts)
-    fit = robust_fit(ideal_pts)
-    if fit is None:
-        return None
-    start, keep = fit
-    ideal_pts = ideal_pts[keep]
-    geo = fit_geometric(ideal_pts, start)
-    if geo is None:
-        return None
-    ideal, rms = geo
-    return Refined(image=e, ideal=ideal, residual_px=rms, support=len(ideal_pts) / NORMALS, contrast=contrast,
-                   points_ideal=ideal_pts, cov=geometric_covariance(ideal_pts, ideal))
+    return refined_from_points(e, pts, contrast, camera)

@@ -106,12 +106,17 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
         noise = 1.4826 * float(np.median(np.abs(deriv - np.median(deriv, axis=1, keepdims=True))))
     good = (peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
     k, base, normal, d, peak = k[good], base[good], normal[good], d[good], peak[good]
-    rows = np.arange(len(k))
+    s = subpixel_offsets(d, np.arange(len(k)), k, offsets)
+    return base + normal * s[:, None], polarity * float(np.median(peak)) if len(peak) else 0.0, noise
+
+
+def subpixel_offsets(d: np.ndarray, rows: np.ndarray, k: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Offsets along the normals, px, of the peaks ``d[rows, k]`` (interior samples of the derivative
+    profiles ``d`` (K, M) sampled at ``offsets`` (M,)), each refined by a parabola through its neighbours."""
     y0, y1, y2 = d[rows, k - 1], d[rows, k], d[rows, k + 1]
     den = y0 - 2 * y1 + y2
     shift = np.where(np.abs(den) > 1e-12, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
-    s = offsets[k] + np.clip(shift, -0.5, 0.5) * STEP_PX
-    return base + normal * s[:, None], polarity * float(np.median(peak)) if len(peak) else 0.0, noise
+    return offsets[k] + np.clip(shift, -0.5, 0.5) * STEP_PX
 
 
 def _pass(image: np.ndarray, e: Ellipse, width: float, polarity: float | None, noise: float | None
@@ -160,6 +165,12 @@ def refine(image: np.ndarray, camera: CameraModel, candidate: Ellipse, half_widt
     if step is None or _moved(e, step[0]) > 2 * CONVERGED_PX:
         return None  # not a fixed point: the edges are not where the ellipse is
     e, pts, contrast, _ = step
+    return refined_from_points(e, pts, contrast, camera)
+
+
+def refined_from_points(e: Ellipse, pts: np.ndarray, contrast: float, camera: CameraModel) -> Refined | None:
+    """The :class:`Refined` border of edge points ``pts`` (N, 2, image px) fitted in the image by ``e``:
+    undistorted through ``camera``, fitted robustly, then geometrically; None when no ellipse holds."""
     ideal_pts = camera.undistort_pixels(pts)
     fit = robust_fit(ideal_pts)
     if fit is None:
