@@ -556,7 +556,9 @@ class PickCycle:
                                      timeout=planning.joint_move_timeout(q_now, q, m.joint_speed,
                                                                          m.joint_acceleration))
 
-    def _move_linear(self, tcp2base: pin.SE3, speed: float) -> None:
+    def _move_linear(self, tcp2base: pin.SE3, speed: float, line: np.ndarray | None = None) -> None:
+        """A straight TCP move to ``tcp2base``; ``line`` (n, 6) is its IK path when the caller has
+        already planned it (else it is planned here when the cell has workspace limits to check)."""
         m = self.config.motion
         self._check_safety()
         self._guard()
@@ -564,8 +566,10 @@ class PickCycle:
                                         - tcp2base.translation))
         workspace = m.workspace()
         if workspace is not None:
-            kin, q_now = self.devices.kinematics, self._read_joints()
-            self._refuse_outside(workspace, planning.pose_line_joints(kin, kin.tcp2base(q_now), tcp2base, q_now))
+            if line is None:
+                kin, q_now = self.devices.kinematics, self._read_joints()
+                line = planning.pose_line_joints(kin, kin.tcp2base(q_now), tcp2base, q_now)
+            self._refuse_outside(workspace, line)
         self._guard()
         self.devices.arm.move_linear(tcp2base, speed, m.linear_acceleration,
                                      timeout=planning.linear_move_timeout(distance, speed, m.linear_acceleration))
@@ -638,7 +642,7 @@ class PickCycle:
         except Unreachable as exc:
             line_problem = f"straight {exc}"
         if line_problem is None:
-            self._move_linear(tcp2base, self.config.motion.linear_speed)
+            self._move_linear(tcp2base, self.config.motion.linear_speed, line)
             self._path.append(("linear", self._read_joints()))
             return None
         try:

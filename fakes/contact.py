@@ -86,15 +86,23 @@ class GripperGeometry:
         """Radius of a sphere about the TCP that holds the whole gripper, m."""
         return float(np.hypot(self.back, self.radius))
 
+    def cylinders(self) -> list[tuple[int, float, float, float]]:
+        """The solid as coaxial cylinders ``(part, radius, z0, z1)`` in the TCP frame (m, z0 < z1 <= 0):
+        part 1 the fingers, 2 the stop plate, 3 the body (when it has a length)."""
+        plate_back = -self.length - self.plate_thickness
+        parts = [(1, self.finger_radius, -self.length, 0.0), (2, self.stop_radius, plate_back, -self.length)]
+        if self.body_length > 0.0:
+            parts.append((3, self.body_radius, plate_back - self.body_length, plate_back))
+        return parts
+
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Part index per point (TCP frame, (N, 3)): 0 outside, 1 fingers, 2 stop plate, 3 body."""
         z = points[:, 2]
         rho2 = points[:, 0] ** 2 + points[:, 1] ** 2
-        plate_back = -self.length - self.plate_thickness
         part = np.zeros(len(points), dtype=int)
-        part[(z >= plate_back - self.body_length) & (z < plate_back) & (rho2 <= self.body_radius ** 2)] = 3
-        part[(z >= plate_back) & (z < -self.length) & (rho2 <= self.stop_radius ** 2)] = 2
-        part[(z >= -self.length) & (z <= 0.0) & (rho2 <= self.finger_radius ** 2)] = 1
+        for k, radius, z0, z1 in self.cylinders():
+            below_top = z <= z1 if k == 1 else z < z1  # the tips' face is the fingers'
+            part[(z >= z0) & below_top & (rho2 <= radius * radius)] = k
         return part
 
 
@@ -114,7 +122,7 @@ def _circle(radius: float, z: float, n: int = _RIM_SAMPLES) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _gripper_samples(g: GripperGeometry) -> tuple[np.ndarray, np.ndarray]:
+def gripper_samples(g: GripperGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Sample points of the gripper (TCP frame, (N, 3)) and the part of each (1 fingers, 2 plate, 3 body)."""
     pts, parts = [], []
 
@@ -226,7 +234,7 @@ def pose_contact(obstacles: Obstacles, tcp2base: pin.SE3, gripper: GripperGeomet
     candidates = obstacles.near(tcp2base.translation, gripper.reach)
     if not len(candidates):
         return None
-    pts, parts = _gripper_samples(gripper)
+    pts, parts = gripper_samples(gripper)
     base2tcp = tcp2base.inverse()
     found = []
     for i in candidates:

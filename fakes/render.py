@@ -41,7 +41,7 @@ import numpy as np
 import pinocchio as pin
 
 from calibration.camera_info import CameraModel
-from fakes.contact import GripperGeometry, _gripper_samples  # the contact model's own samples of the tool
+from fakes.contact import GripperGeometry, gripper_samples  # the contact model's own samples of the tool
 from fakes.scene import Board, Pile, Reel, Scene
 
 REF_EXPOSURE = 0.008  # s
@@ -698,19 +698,8 @@ def _board_shader(board: Board, board2cam: pin.SE3, fx_px: float):
 
 
 TOOL_NEAR = 0.01  # m: tool parts nearer the projection centre than this are inside the lens housing
-# Albedo of the fingers (steel), the stop plate (bare aluminium) and the body (dark anodised).
-TOOL_ALBEDO = (0.50, 0.40, 0.15)
-
-
-def _tool_cylinders(g: GripperGeometry) -> list[tuple[int, float, float, float, float]]:
-    """The tool as capped coaxial cylinders in the TCP frame, split as GripperGeometry.contains does:
-    (part, radius, z0, z1, albedo), part 1 fingers, 2 stop plate, 3 body; lengths m."""
-    plate_back = -g.length - g.plate_thickness
-    parts = [(1, g.finger_radius, -g.length, 0.0, TOOL_ALBEDO[0]),
-             (2, g.stop_radius, plate_back, -g.length, TOOL_ALBEDO[1])]
-    if g.body_length > 0.0:
-        parts.append((3, g.body_radius, plate_back - g.body_length, plate_back, TOOL_ALBEDO[2]))
-    return parts
+# Albedo per part of GripperGeometry.cylinders: fingers (steel), stop plate (bare aluminium), body (dark anodised).
+TOOL_ALBEDO = {1: 0.50, 2: 0.40, 3: 0.15}
 
 
 def _clip_polygon(poly: np.ndarray, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
@@ -891,12 +880,12 @@ def render(scene: Scene, cam2base: pin.SE3, model: CameraModel, rng: np.random.G
             add(_box_points(lo, hi), board2cam, lambda b=board, m=board2cam: _board_shader(b, m, fx_px))
 
     if tool is not None:
-        pts, part_of = _gripper_samples(tool.geometry)
+        pts, part_of = gripper_samples(tool.geometry)
         pts_cam = pts @ tool.tcp2cam.rotation.T + tool.tcp2cam.translation
-        for part, radius, z0, z1, albedo in _tool_cylinders(tool.geometry):
+        for part, radius, z0, z1 in tool.geometry.cylinders():
             win = _convex_window(model, rays, pts_cam[part_of == part])
             if win is not None:
-                jobs.append((win[4], win, lambda r=radius, a=z0, b=z1, al=albedo:
+                jobs.append((win[4], win, lambda r=radius, a=z0, b=z1, al=TOOL_ALBEDO[part]:
                              _cylinder_shader(tool.tcp2cam, r, a, b, al)))
 
     for _, win, make in sorted(jobs, key=lambda j: j[0]):  # near to far

@@ -197,7 +197,7 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     if recipe.both_borders:
         if other is None:
             return None, "only one core border refines (the recipe wants both)"
-        faint_fit, why = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f)
+        faint_fit, why = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
         if faint_fit is None:
             return None, why
     if border == "inner":
@@ -239,8 +239,12 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
 
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,
-                     hint: np.ndarray | None, image_f: np.ndarray) -> tuple[ConcentricFit | None, str]:
+                     hint: np.ndarray | None, image_f: np.ndarray, found: tuple[str, CirclePose]
+                     ) -> tuple[ConcentricFit | None, str]:
     """Both borders fitted to one circle pose with the faint outer border's radius free, or why not.
+
+    ``found`` is the candidate's border (``outer`` or ``inner``) and its chosen pose taken as the
+    outer border (:func:`_refined_pose`), which is not solved again here.
 
     A faint outer border's edge sits a little off its true radius, so it gives the axis by its
     shape and leaves the distance to the inner border's known radius. Of the inner border only
@@ -254,7 +258,12 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
-    start, why, _ = _refined_pose(ref_i, camera, recipe, hint, image_f)
+    def own_pose(ref: Refined, border: str) -> tuple[CirclePose | None, str | None]:
+        if border == found[0]:
+            return found[1], None
+        return _refined_pose(ref, camera, recipe, hint, image_f)[:2]
+
+    start, why = own_pose(ref_i, "inner")
     if start is None:
         return None, f"inner border: {why}"
     start = CirclePose(start.center * ratio, start.normal)
@@ -268,7 +277,7 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     off = fit.radii[0] / outer_r - 1.0
     if abs(off) > FAINT_RADIUS_REL:
         return None, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
-    own, why, _ = _refined_pose(ref_o, camera, recipe, hint, image_f)
+    own, why = own_pose(ref_o, "outer")
     if own is None:
         return None, f"outer border: {why}"
     ang = float(np.arccos(np.clip(own.normal @ fit.pose.normal, -1.0, 1.0)))
