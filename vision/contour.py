@@ -3,9 +3,10 @@
 The coarse copy of the image (:attr:`vision.edges.WorkImage.coarse`, about 480p) is thresholded
 at a level taken from its histogram (Otsu's split), dark pixels being the core; if no proper
 contour appears the image is blurred further and tried again. A proper contour encloses an area
-in the recipe's range and its least-squares ellipse has a "goodness" (mean distance of the
-contour points to the fit) below the recipe's ``max_goodness``. Contour points on the image
-border are left out of the fit (a core partly out of frame).
+in the recipe's range, its least-squares ellipse has a "goodness" (mean distance of the
+contour points to the fit) below the recipe's ``max_goodness`` and a size and shape the recipe
+allows for one of the core's borders (a shelf's lit face is a proper contour of no core). Contour
+points on the image border are left out of the fit (a core partly out of frame).
 
 When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
 (a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
@@ -13,7 +14,8 @@ the smallest hole, which cuts strips narrower than the disc and leaves the hole 
 contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, and
 the fits of its arcs between corners, single or in pairs (:func:`arc_fits`: a wide occluder stays
 merged with the hole, but its edges meet the hole's in corners, and it may leave an arc of the hole
-on either side of it).
+on either side of it). The opening rounds those corners off, so the arcs of the unopened image's
+contours are fitted too (a shelf's shadow across the top of the core merges it with the background).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic, perimeter, sampson_distance
 from vision.fits import fit_direct, goodness
+from vision.gating import border_shape_reason
 from vision.recipes import Recipe
 
 BLUR_SIGMAS = (0.0, 1.5, 3.0)  # px of the working copy, one per round of blurring
@@ -35,6 +38,7 @@ MIN_TRIM_POINTS = 60      # shortest contour worth trimming (and shortest arc fi
 CORNER_STEP = 4           # px along the contour over which its turning is measured
 CORNER_RAD = np.deg2rad(35.0)  # a turn sharper than this is a corner (an occluder's edge meets the hole)
 MIN_ARC_SHARE = 0.3       # of its ellipse's perimeter, the shortest arc whose fit counts
+SAME_PX = 1.0             # full-resolution px: fallback candidates closer than this are one
 
 
 def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
@@ -111,7 +115,8 @@ def _off_border(c: np.ndarray, w: int, h: int) -> np.ndarray:
 
 
 def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
-    """Ellipses of proper dark contours (else of trimmed ones), full-resolution px (empty when none)."""
+    """Ellipses of proper dark contours (else of trimmed ones and arcs), full-resolution px, each of a
+    shape the recipe allows for the outer or the inner border (empty when none)."""
     f = 1.0 / work.coarse_factor
     small = work.coarse
     h, w = small.shape
@@ -136,6 +141,8 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
                 continue
             if goodness(coeffs, pts) / f > recipe.max_goodness:
                 continue
+            if border_shape_reason(e.scaled(1.0 / f), recipe):
+                continue  # not a core border (a shelf's face, a strap): not a proper contour
             found.append(e.scaled(1.0 / f))
         if found:
             return found
@@ -145,18 +152,30 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
     hole_semi_minor = recipe.min_major_axis_px * recipe.radius_ratio * recipe.min_aspect_ratio / 2.0 * f
     r = max(1, int(OPEN_SHARE * hole_semi_minor))
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    contours, _ = cv2.findContours(cv2.morphologyEx(first_binary, cv2.MORPH_OPEN, disc), cv2.RETR_LIST,
-                                   cv2.CHAIN_APPROX_NONE)
+    opened, _ = cv2.findContours(cv2.morphologyEx(first_binary, cv2.MORPH_OPEN, disc), cv2.RETR_LIST,
+                                 cv2.CHAIN_APPROX_NONE)
+    # the unopened contours keep the sharp corners where an occluder's straight edge meets the core's
+    # (an occluder wider than the disc stays merged, and the opening rounds those corners off)
+    unopened, _ = cv2.findContours(first_binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     found = []
-    for c in contours:
+    for c, trim in [(c, True) for c in opened] + [(c, False) for c in unopened]:
         if len(c) < MIN_TRIM_POINTS or cv2.contourArea(c) < lo:
             continue
         pts = _off_border(c, w, h)
         if len(pts) < MIN_TRIM_POINTS:
             continue
-        trimmed = trimmed_fit(pts)
+        trimmed = trimmed_fit(pts) if trim else None
         for coeffs in ([trimmed] if trimmed is not None else []) + arc_fits(pts):
             e = ellipse_from_conic(coeffs)
-            if e is not None and lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
-                found.append(e.scaled(1.0 / f))
+            if e is None or not lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
+                continue
+            e = e.scaled(1.0 / f)
+            if not border_shape_reason(e, recipe) and not any(_same(e, g) for g in found):
+                found.append(e)
     return found
+
+
+def _same(a: Ellipse, b: Ellipse) -> bool:
+    """Whether two candidates differ by less than :data:`SAME_PX` in centre and axes."""
+    return (float(np.hypot(*np.subtract(a.center_px, b.center_px))) < SAME_PX
+            and bool(np.all(np.abs(np.subtract(a.axes_px, b.axes_px)) < SAME_PX)))

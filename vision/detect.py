@@ -37,7 +37,8 @@ from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
 from vision.far_end import far_end_reason
-from vision.gating import Accepted, axis_reason, fit_reason, select_one, shape_reason, spread_reason
+from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, select_one, shape_reason,
+                           spread_reason)
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
 from vision.rbrown import rbrown_candidates
@@ -158,10 +159,9 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
-    # a candidate may be either border: it must fit the recipe as one of them
-    as_outer = [shape_reason(candidate, recipe), shape_reason(_scaled_axes(candidate, 1.0 / ratio), recipe)]
-    if all(as_outer):
-        return None, as_outer[0]
+    why = border_shape_reason(candidate, recipe)  # a candidate may be either border
+    if why:
+        return None, why
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     ref = refine(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
     unsettled = ref is None and recipe.both_borders

@@ -53,6 +53,18 @@ def shape_reason(outer_equivalent: Ellipse, recipe: Recipe) -> str | None:
     return None
 
 
+def border_shape_reason(candidate: Ellipse, recipe: Recipe) -> str | None:
+    """Why an ellipse fits the recipe's ranges neither as the outer border nor as the inner one, or
+    None; the reason is the outer border's."""
+    as_outer = shape_reason(candidate, recipe)
+    if as_outer is None:
+        return None
+    ratio = recipe.radius_ratio
+    as_inner = Ellipse(candidate.center_px, (candidate.axes_px[0] / ratio, candidate.axes_px[1] / ratio),
+                       candidate.angle_deg)
+    return as_outer if shape_reason(as_inner, recipe) else None
+
+
 def fit_reason(residual_px: float, support: float, recipe: Recipe) -> str | None:
     """Why a refined fit is not good enough, or None."""
     if residual_px > recipe.max_residual_px:

@@ -8,8 +8,8 @@ import pinocchio as pin
 from motion.pose import frame_with_z
 from vision.circle_pose import PoseSpread
 from vision.ellipse import Ellipse
-from vision.gating import (Accepted, axis_reason, distinct_cores, fit_reason, select_one, shape_reason,
-                           spread_reason)
+from vision.gating import (Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason, select_one,
+                           shape_reason, spread_reason)
 from vision.recipes import builtin_recipe
 
 PAPER = builtin_recipe("paper")
@@ -25,6 +25,15 @@ def test_shape_ranges_of_the_recipe():
     assert "major axis" in shape_reason(Ellipse((1000, 700), (250, 240), 30), PAPER)
     assert "major axis" in shape_reason(Ellipse((1000, 700), (1200, 1000), 30), PAPER)
     assert "aspect" in shape_reason(Ellipse((1000, 700), (500, 300), 30), PAPER)
+
+
+def test_a_candidate_may_fit_the_recipe_as_either_border():
+    # the paper recipe's outer major axis runs from 300 px: an inner border of 290 px is an outer one of 320 px
+    assert border_shape_reason(Ellipse((1000, 700), (290, 270), 30), PAPER) is None
+    assert shape_reason(Ellipse((1000, 700), (290, 270), 30), PAPER) is not None
+    # too small as either border, and a shelf's face (aspect 0.3) as either: the outer border's reason
+    assert "major axis" in border_shape_reason(Ellipse((1000, 700), (250, 240), 30), PAPER)
+    assert "aspect" in border_shape_reason(Ellipse((1000, 700), (900, 270), 0), PAPER)
 
 
 def test_rotation_is_checked_only_when_set_and_the_ellipse_is_elongated():
