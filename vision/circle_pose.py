@@ -140,7 +140,7 @@ def pose_spread(ellipse: Ellipse, cov: np.ndarray, K: np.ndarray, radius: float,
     return PoseSpread(rms(ang), rms(lat), rms(axl))
 
 
-def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) spanning the plane of unit ``normal`` (3,), as :func:`ring_points` takes them."""
     n0, n1, n2 = normal
     x = np.array([0.0, n2, -n1]) if abs(n0) < 0.9 else np.array([-n2, 0.0, n0])  # normal x e_x or x e_y
@@ -164,7 +164,7 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     ``-(x . dn) n`` and ``-(y . dn) n``; with ``dHi = -Hi dH Hi`` every change of centre or normal is
     ``dHi = a b^T``, ``du = a (b . p)``.
     """
-    x, y = _plane_basis(normal)
+    x, y = plane_basis(normal)
     Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
     u = pts @ Hi[:, :2].T + Hi[:, 2]
     r2 = radii * radii
@@ -277,7 +277,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     the solution.
     """
     n0 = start.normal
-    e1, e2 = _plane_basis(n0)
+    e1, e2 = plane_basis(n0)
     z = float(np.linalg.norm(start.center))
 
     npar = 5 if free is None else 6
@@ -330,7 +330,7 @@ def ring_points(pose: CirclePose, radii: np.ndarray, n: int) -> np.ndarray:
     Returns shape (k * n, 3) in the camera frame, m, radius-major (``reshape(k, n, 3)`` gives the rings).
     """
     nrm = pose.normal
-    x, y = _plane_basis(nrm)
+    x, y = plane_basis(nrm)
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     ring = np.outer(np.cos(t), x) + np.outer(np.sin(t), y)
     return (pose.center + np.asarray(radii, dtype=float)[:, None, None] * ring[None]).reshape(-1, 3)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from calibration.camera_info import CameraModel
-from vision.circle_pose import CirclePose, ring_points
+from vision.circle_pose import CirclePose, plane_basis
 
 POINTS = 240
 HALF_WIDTH_PX = 30.0
@@ -24,65 +24,91 @@ STEP_PX = 0.5
 MIN_VISIBLE = 20      # far-rim points in view, for the check to tell
 
 
-def far_rim_offsets(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
-                    thickness: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """Offsets (px, > 0 towards the wall) of the strongest dark-to-lit step from the predicted far rim
-    along its visible part, and those steps' strength (grey levels per px); None when too little of
-    the far rim shows.
-    """
-    far = CirclePose(pose.center + thickness * pose.normal, pose.normal)
-    rim = ring_points(far, np.array([inner_radius]), POINTS)
+def _visible_rims(poses: list[CirclePose], inner_radius: float, thickness: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose: its far rim's points and, last, the rim's centre (P, :data:`POINTS` + 1, 3), m in the
+    camera frame, and which rim points show (P, :data:`POINTS`) bool."""
+    centre = np.array([p.center for p in poses])
+    n = np.array([p.normal for p in poses])
+    far = centre + thickness * n
+    basis = [plane_basis(m) for m in n]  # as ring_points takes them
+    x, y = np.array([b[0] for b in basis]), np.array([b[1] for b in basis])
+    t = np.linspace(0, 2 * np.pi, POINTS, endpoint=False)
+    ring = np.cos(t)[None, :, None] * x[:, None, :] + np.sin(t)[None, :, None] * y[:, None, :]
+    rim = far[:, None, :] + inner_radius * ring
     # seen through the front hole: the ray to the rim point crosses the front face inside the inner circle
-    n = pose.normal
-    t = (pose.center @ n) / (rim @ n)
-    front = rim * t[:, None]
-    through = np.linalg.norm(front - pose.center, axis=1) < inner_radius
+    depth = np.einsum("pj,pj->p", centre, n)[:, None] / np.einsum("pij,pj->pi", rim, n)
+    through = np.linalg.norm(rim * depth[..., None] - centre[:, None, :], axis=2) < inner_radius
     # on the wall's side facing the camera: the ray meets the wall there from inside the tube
-    radial = rim - far.center
-    facing = np.einsum("ij,ij->i", rim, radial) > 0
-    vis = through & facing
-    if vis.sum() < MIN_VISIBLE:
-        return None
-    px = camera.project(rim)
+    facing = np.einsum("pij,pij->pi", rim, rim - far[:, None, :]) > 0
+    return np.concatenate([rim, far[:, None, :]], axis=1), through & facing
+
+
+def far_rim_offsets(image: np.ndarray, camera: CameraModel, poses: list[CirclePose], inner_radius: float,
+                    thickness: float) -> list[tuple[np.ndarray, np.ndarray] | None]:
+    """Per pose of ``poses``: the offsets (px, > 0 towards the wall) of the strongest dark-to-lit step
+    from its predicted far rim along the rim's visible part, and those steps' strength (grey levels per
+    px); None when too little of that far rim shows. All poses are sampled in one pass."""
+    rims, vis = _visible_rims(poses, inner_radius, thickness)
+    px = camera.project(rims.reshape(-1, 3)).reshape(len(poses), POINTS + 1, 2)
+    rim_px, centre = px[:, :POINTS], px[:, POINTS:]
     # the image direction towards the wall: from the far rim's projected centre outwards
-    centre = camera.project(far.center[None, :])[0]
-    out = px - centre
-    out /= np.linalg.norm(out, axis=1, keepdims=True)
-    px, out = px[vis], out[vis]
-    offsets = np.arange(-HALF_WIDTH_PX, HALF_WIDTH_PX + 1e-9, STEP_PX)
-    xy = px[:, None, :] + out[:, None, :] * offsets[None, :, None]
+    out = rim_px - centre
+    out /= np.linalg.norm(out, axis=2, keepdims=True)
+    shows = vis.sum(axis=1) >= MIN_VISIBLE
     h, w = image.shape
-    ok = np.all((xy[..., 0] >= 1) & (xy[..., 0] <= w - 2) & (xy[..., 1] >= 1) & (xy[..., 1] <= h - 2), axis=1)
-    if ok.sum() < MIN_VISIBLE:
-        return None
-    xy = xy[ok]
-    prof = cv2.remap(image, xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32), cv2.INTER_LINEAR)
-    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=1.5 / STEP_PX, sigmaY=1e-3).astype(np.float64)
-    d = np.gradient(prof, STEP_PX, axis=1)
+    for end in (-HALF_WIDTH_PX, HALF_WIDTH_PX):  # a normal's window is in the image when both its ends are
+        e = rim_px + end * out
+        vis &= (e[..., 0] >= 1) & (e[..., 0] <= w - 2) & (e[..., 1] >= 1) & (e[..., 1] <= h - 2)
+    vis &= (shows & (vis.sum(axis=1) >= MIN_VISIBLE))[:, None]
+    result: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(poses)
+    if not vis.any():
+        return result
+    owner = np.nonzero(vis)[0]
+    base, normal = rim_px[vis].astype(np.float32), out[vis].astype(np.float32)
+    offsets = np.arange(-HALF_WIDTH_PX, HALF_WIDTH_PX + 1e-9, STEP_PX)
+    off32 = offsets.astype(np.float32)
+    mx = base[:, 0, None] + normal[:, 0, None] * off32[None, :]
+    my = base[:, 1, None] + normal[:, 1, None] * off32[None, :]
+    prof = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
+    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=1.5 / STEP_PX, sigmaY=1e-3)
+    d = np.empty_like(prof)  # np.gradient's central differences, one-sided at the ends
+    d[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2.0 * STEP_PX)
+    d[:, 0], d[:, -1] = (prof[:, 1] - prof[:, 0]) / STEP_PX, (prof[:, -1] - prof[:, -2]) / STEP_PX
     k = np.argmax(d, axis=1)
-    return offsets[k], d[np.arange(len(d)), k]
+    step, strength = offsets[k], d[np.arange(len(d)), k].astype(np.float64)
+    for i in np.unique(owner):
+        sel = owner == i
+        result[i] = (step[sel], strength[sel])
+    return result
 
 
 NEAR_PX = 6.0
 
 
-def near_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
-               thickness: float) -> float | None:
-    """Share of the visible far rim's normals whose strongest dark-to-lit step lies within
-    :data:`NEAR_PX` of where ``pose`` puts the rim; None when too little of it shows."""
-    r = far_rim_offsets(image, camera, pose, inner_radius, thickness)
-    return None if r is None else float(np.mean(np.abs(r[0]) <= NEAR_PX))
+def near_shares(image: np.ndarray, camera: CameraModel, poses: list[CirclePose], inner_radius: float,
+                thickness: float) -> list[float | None]:
+    """Per pose: the share of its visible far rim's normals whose strongest dark-to-lit step lies
+    within :data:`NEAR_PX` of where the pose puts the rim; None when too little of it shows."""
+    return [None if r is None else float(np.mean(np.abs(r[0]) <= NEAR_PX))
+            for r in far_rim_offsets(image, camera, poses, inner_radius, thickness)]
+
+
+def tilted_normals(normal: np.ndarray, angles: np.ndarray, azimuths: np.ndarray) -> np.ndarray:
+    """Unit ``normal`` (3,) tilted by each of ``angles`` (P,) rad towards ``azimuths`` (P,) rad (in the
+    plane normal to it); (P, 3)."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(normal, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    angles, azimuths = np.asarray(angles, dtype=float)[:, None], np.asarray(azimuths, dtype=float)[:, None]
+    m = np.cos(angles) * normal + np.sin(angles) * (np.cos(azimuths) * e1 + np.sin(azimuths) * e2)
+    return m / np.linalg.norm(m, axis=1, keepdims=True)
 
 
 def tilted(pose: CirclePose, angle: float, azimuth: float) -> CirclePose:
     """``pose`` with its normal tilted by ``angle`` (rad) towards ``azimuth`` (rad, in the plane)."""
-    n = pose.normal
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(n, a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
-    m = np.cos(angle) * n + np.sin(angle) * (np.cos(azimuth) * e1 + np.sin(azimuth) * e2)
-    return CirclePose(pose.center, m / np.linalg.norm(m))
+    return CirclePose(pose.center, tilted_normals(pose.normal, np.array([angle]), np.array([azimuth]))[0])
 
 
 TILTS_DEG = (2.0, 3.0, 4.0, 5.0)  # an axis within 1 deg of the pose is not told from it
@@ -98,17 +124,19 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     With ``min_share`` the far end must also confirm the pose: show, and lie where the pose puts
     it on at least that share of its visible rim (for a pose from weaker evidence).
     """
-    base = near_share(image, camera, pose, inner_radius, thickness)
+    base = near_shares(image, camera, [pose], inner_radius, thickness)[0]
     if base is None:
         return None if min_share is None else "too little of the tube's far end shows to confirm the pose"
     if min_share is not None and base < min_share:
         return f"the tube's far end confirms the pose on {base:.0%} of it (at least {min_share:.0%} wanted)"
+    tilts = np.repeat(TILTS_DEG, AZIMUTHS)
+    normals = tilted_normals(pose.normal, np.deg2rad(tilts), np.tile(np.arange(AZIMUTHS) * (2 * np.pi / AZIMUTHS),
+                                                                      len(TILTS_DEG)))
+    shares = near_shares(image, camera, [CirclePose(pose.center, m) for m in normals], inner_radius, thickness)
     best, best_tilt = base, 0.0
-    for tilt in TILTS_DEG:
-        for az in np.arange(AZIMUTHS) * (2 * np.pi / AZIMUTHS):
-            s = near_share(image, camera, tilted(pose, np.deg2rad(tilt), az), inner_radius, thickness)
-            if s is not None and s > best:
-                best, best_tilt = s, tilt
+    for tilt, s in zip(tilts, shares):
+        if s is not None and s > best:
+            best, best_tilt = s, float(tilt)
     if best >= BETTER_SHARE and best - base >= BETTER_BY:
         return (f"the tube's far end is where an axis {best_tilt:.0f} deg off puts it ({best:.0%} of it, "
                 f"{base:.0%} where the pose does)")

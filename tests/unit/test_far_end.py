@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 
 from vision.circle_pose import CirclePose, ring_points
-from vision.far_end import far_end_reason, near_share, tilted
+from vision.far_end import far_end_reason, near_shares, tilted
 
 from test_vision_methods import MODEL, _view
 
@@ -28,14 +28,14 @@ def _tube_view(truth, rng):
 
 def test_the_far_end_is_where_the_true_axis_puts_it():
     pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(5))
-    assert near_share(img, MODEL, pose, RI, T) > 0.8
+    assert near_shares(img, MODEL, [pose], RI, T)[0] > 0.8
     assert far_end_reason(img, MODEL, pose, RI, T) is None
 
 
 def test_an_axis_three_degrees_off_is_refused():
     pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(6))
     off = tilted(pose, np.deg2rad(3.0), 1.0)
-    assert near_share(img, MODEL, off, RI, T) < 0.3
+    assert near_shares(img, MODEL, [off], RI, T)[0] < 0.3
     assert "far end" in far_end_reason(img, MODEL, off, RI, T)
 
 
@@ -52,7 +52,7 @@ def test_a_pose_from_weaker_evidence_needs_the_far_end_to_confirm_it():
     pose, img = _tube_view(truth, np.random.default_rng(7))
     assert far_end_reason(img, MODEL, pose, RI, T, min_share=0.3) is None  # the right axis is confirmed
     off = tilted(pose, np.deg2rad(1.5), 2.0)  # too close for the veto's 2-5 deg tilts to beat clearly
-    share = near_share(img, MODEL, off, RI, T)
+    share = near_shares(img, MODEL, [off], RI, T)[0]
     assert share < 0.3
     assert "confirms the pose on" in far_end_reason(img, MODEL, off, RI, T, min_share=0.3)
     blank = np.full_like(img, 100.0)  # no tube inside: nothing to confirm with
