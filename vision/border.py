@@ -26,7 +26,7 @@ from vision.circle_pose import CirclePose, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
 from vision.refine import Refined, edge_profiles
-from vision.tube import wall_depth
+from vision.tube import FACE_BAND, face_seen, wall_depth
 
 PARTNER_POINTS = 180
 TOLERANCE_PX = 1.5   # an edge within this of the predicted partner counts
@@ -140,6 +140,9 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     sample = deep & np.isfinite(hole) & ok[None, :]
     if sample.sum() < MIN_DEEP_SAMPLES:
         return None
+    seen = sample & face_seen(a)[None, :]
+    if seen.sum() >= MIN_DEEP_SAMPLES:  # leave out the angles an occluder covers (else a shaded face: all)
+        sample = seen
     aa = np.broadcast_to(a, hole.shape)
     # dark against the annulus beside it (an occluder darkens both) and against the annulus as a
     # whole (a highlight on a winding taken for the annulus is not the cardboard)
@@ -157,7 +160,9 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
     must be far darker than the annulus beside them and than the annulus's median (below
     :data:`HOLE_RATIO` of both, for :data:`MIN_DARK_SHARE` of them). A border taken one ring too
     far out (a texture ring of the winding taken for the outer border) puts the lit annulus where
-    the hole should be and fails; an occluder darkens hole and annulus alike and does not count.
+    the hole should be and fails; an occluder covers hole and annulus alike, so the angles where
+    the annulus does not look like the face (:func:`vision.tube.face_seen`) are left out when
+    enough others remain.
     """
     share = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness)
     if share is None:
@@ -198,7 +203,7 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
 COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check)
 
 
-ANNULUS_BAND = 0.2        # an annulus sample off its median by more than this share is not the face
+ANNULUS_BAND = FACE_BAND  # an annulus sample off its median by more than this share is not the face
 ANNULUS_MAX_OFF = 0.15    # of the angles in the image (a faint outer border)
 ANNULUS_MAX_OFF_STRONG = 0.4  # with two strong borders only a grossly misplaced annulus is refused
                               # (shading and occluders alone reach ~30 % there)

@@ -7,6 +7,9 @@ circle pose disagree on: each solution predicts, for points of the front face ju
 inner border, how deep their ray meets the wall. The real solution's "shallow wall" points are
 bright and its "deep" points dark; the mirror solution predicts the crescent on the other side.
 This works near-frontal too (the crescent is ``thickness * tan(tilt)`` wide) and without any hint.
+An occluder across the core (a shelf, a post) covers hole and face alike: the angles where the
+face just outside the inner border does not look like the face (:func:`face_seen`) are left out
+when enough others remain.
 """
 
 from __future__ import annotations
@@ -21,6 +24,23 @@ RADII = np.linspace(0.80, 0.985, 8)  # of the inner radius, front-face sample ri
 ANGLES = 120
 SHALLOW = 0.35   # of the thickness: a ray meeting the wall this shallow sees the lit wall
 MIN_SAMPLES = 12  # of each kind, for a score
+FACE_RADIUS = 1.02  # of the inner radius: the ring of the core's face (annulus) beside the hole
+FACE_BAND = 0.2     # a face sample off the face's median by more than this share is not the face
+
+
+def face_seen(face: np.ndarray) -> np.ndarray:
+    """Which per-angle samples of the core's face ``face`` (n,) (NaN outside the image) show the face:
+    within :data:`FACE_BAND` of their median (an occluder across the core is not the evenly lit face).
+
+    Returns
+    -------
+    ndarray (n,) bool
+    """
+    ok = np.isfinite(face)
+    if not ok.any():
+        return ok
+    mid = float(np.median(face[ok]))
+    return ok & (np.abs(np.where(ok, face, mid) - mid) <= FACE_BAND * mid)
 
 
 def wall_depth(pose: CirclePose, inner_radius: float, pts: np.ndarray) -> np.ndarray:
@@ -44,17 +64,23 @@ def wall_depth(pose: CirclePose, inner_radius: float, pts: np.ndarray) -> np.nda
 def tube_score(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
                thickness: float) -> float | None:
     """Median brightness of the points the pose says see the wall near the front, minus that of
-    the points it says look deep (grey levels); None when too few of either are in the image."""
-    pts = ring_points(pose, RADII * inner_radius, ANGLES)
-    z = wall_depth(pose, inner_radius, pts)
+    the points it says look deep (grey levels), at the angles where the face beside the hole is
+    seen (all angles when too few are); None when too few of either are in the image."""
+    pts = ring_points(pose, np.append(RADII, FACE_RADIUS) * inner_radius, ANGLES)
+    z = wall_depth(pose, inner_radius, pts[:-ANGLES])
     px = camera.project(pts).astype(np.float32)
     h, w = image.shape
     ok = (px[:, 0] >= 1) & (px[:, 0] <= w - 2) & (px[:, 1] >= 1) & (px[:, 1] <= h - 2)
+    vals = cv2.remap(image, px[:, 0].reshape(1, -1), px[:, 1].reshape(1, -1), cv2.INTER_LINEAR).ravel()
+    face = np.where(ok[-ANGLES:], vals[-ANGLES:], np.nan)
+    ok, vals = ok[:-ANGLES], vals[:-ANGLES]
     shallow = ok & (z < SHALLOW * thickness)
     deep = ok & (z > thickness)
+    seen = np.tile(face_seen(face), len(RADII))
+    if (shallow & seen).sum() >= MIN_SAMPLES and (deep & seen).sum() >= MIN_SAMPLES:
+        shallow, deep = shallow & seen, deep & seen  # else a smoothly shaded face: all angles
     if shallow.sum() < MIN_SAMPLES or deep.sum() < MIN_SAMPLES:
         return None
-    vals = cv2.remap(image, px[:, 0].reshape(1, -1), px[:, 1].reshape(1, -1), cv2.INTER_LINEAR).ravel()
     return float(np.median(vals[shallow]) - np.median(vals[deep]))
 
 

@@ -1,12 +1,17 @@
-"""Which core border: concentric partner edges, and the dark hole inside the inner border."""
+"""Which core border: concentric partner edges, the dark hole inside the inner border, and the
+occluder-aware checks of the hole and the tube's inside."""
 
 import cv2
 import numpy as np
 import pytest
 
-from vision.border import _ring_samples, annulus_reason, border_evidence, hole_reason, partner_ellipse, winding_reason
-from vision.circle_pose import CirclePose, choose_by_hint, circle_poses
+from vision.border import (_ring_samples, annulus_reason, border_evidence, dark_hole_share, hole_reason,
+                           partner_ellipse, winding_reason)
+from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
+from vision.ellipse import ellipse_from_conic
+from vision.fits import fit_direct
 from vision.refine import refine
+from vision.tube import face_seen, tube_choice, wall_depth
 
 from test_vision_methods import MODEL, _border, _view, draw_core  # the drawn-core helpers
 
@@ -103,3 +108,67 @@ def test_the_annulus_is_even_only_where_the_pose_puts_it_right(core):
     off = CirclePose(truth.translation + shift, truth.rotation[:, 2])
     assert "annulus" in annulus_reason(image, MODEL, off, RO, RATIO)
     assert annulus_reason(image, MODEL, off, RO, RATIO, max_off=1.0) is None  # the limit is the caller's
+
+
+def test_the_hole_check_leaves_out_the_angles_an_occluder_covers(core):
+    """A bright shelf over the deep side of the hole (and the annulus beside it, under half of its
+    angles): the covered angles are left out, so the hole shows dark where it is seen."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    c = MODEL.project(truth.translation[None])[0]
+    pts = ring_points(right, np.array([0.95 * RO * RATIO]), 120)
+    deep = MODEL.project(pts)[wall_depth(right, RO * RATIO, pts) > 0.012] - c
+    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
+    yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
+    shelf = image.copy()
+    shelf[(xx - c[0]) * d[0] + (yy - c[1]) * d[1] > 0.2 * _border(truth, 0.085).axes_px[1] / 2] = 160
+    assert dark_hole_share(shelf, MODEL, right, RO, RATIO, 0.1) > 0.9  # all samples: under a quarter
+    assert hole_reason(shelf, MODEL, right, RO, RATIO, 0.1) is None
+    assert "hole" in hole_reason(shelf, MODEL, right, RO / RATIO, RATIO, 0.1)  # a ring too far out still fails
+
+
+def test_face_seen_leaves_out_an_occluders_run_of_angles():
+    face = np.full(180, 90.0)
+    face[40:70] = 160.0   # a bright shelf
+    face[100:110] = 20.0  # a dark post
+    face[150:] = np.nan   # out of the image
+    seen = face_seen(face)
+    assert seen[:40].all() and seen[70:100].all() and seen[110:150].all()
+    assert not seen[40:70].any() and not seen[100:110].any() and not seen[150:].any()
+
+
+def _tags_tube_view(truth, rng, ri=0.079, thickness=0.03):
+    """A tag core's face (grey) with its hole: the lit tube wall inside, dark beyond the far end."""
+    pose = CirclePose(truth.translation, truth.rotation[:, 2])
+    img = np.full((MODEL.height, MODEL.width), 100, np.uint8)
+    front, far = np.zeros_like(img), np.zeros_like(img)
+    far_pose = CirclePose(pose.center + thickness * pose.normal, pose.normal)
+    for mask, p in ((front, pose), (far, far_pose)):
+        cv2.fillPoly(mask, [np.round(MODEL.project(ring_points(p, np.array([ri]), 360))).astype(np.int32)], 255)
+    img[front > 0] = 60
+    img[(front > 0) & (far > 0)] = 5
+    img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)
+    return pose, img
+
+
+def test_a_shelf_over_the_deep_side_of_the_hole_does_not_pick_the_mirror_pose():
+    """A bright shelf over the deep side of the hole makes the deep inside look lit: leaving out
+    the angles where the face beside the hole is covered, the tube picks the right solution or
+    says it cannot tell, never the mirror one."""
+    ri, thickness = 0.079, 0.03
+    truth = _view(0.8, 20.0, 0.5)
+    pose, img = _tags_tube_view(truth, np.random.default_rng(5), ri, thickness)
+    e = ellipse_from_conic(fit_direct(MODEL.project(ring_points(pose, np.array([ri]), 90))))
+    poses = circle_poses(e, MODEL.K, ri)
+    right = int(np.argmax([p.normal @ pose.normal for p in poses]))
+    assert tube_choice(img, MODEL, poses, ri, thickness, 6.0) == right
+    c = MODEL.project(pose.center[None])[0]
+    pts = ring_points(pose, np.array([0.9 * ri]), 120)
+    deep = MODEL.project(pts)[wall_depth(pose, ri, pts) > thickness] - c
+    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (e.axes_px[1] / 2)
+    for cover, expected in ((0.4, {right}), (0.6, {right, None}), (0.8, {right, None})):
+        shelf = img.copy()
+        shelf[s > 1.0 - cover] = 170
+        assert tube_choice(shelf, MODEL, poses, ri, thickness, 6.0) in expected, cover
