@@ -119,7 +119,9 @@ def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: 
     blur = cv2.GaussianBlur(small, (0, 0), max(sigma, 0.5))
     gx = cv2.Sobel(blur, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(blur, cv2.CV_32F, 0, 1, ksize=3)
-    mag = np.hypot(gx, gy)
+    # Sobel of uint8 is integer-valued, so the squares sum exactly and the square root is np.hypot's,
+    # at a fraction of its cost
+    mag = np.sqrt(gx * gx + gy * gy)
     kernel = np.ones((3, 3), np.uint8)
     best = None
     for pct in _PERCENTILES:
@@ -149,12 +151,13 @@ def _fragments(skel: np.ndarray, min_length: float) -> list[np.ndarray]:
     s = skel.astype(np.uint8)
     neighbours = cv2.filter2D(s, -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT) - s
     cut = (s > 0) & (neighbours <= 2)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
-    keep = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_length]
-    keep = sorted(keep, key=lambda i: -stats[i, cv2.CC_STAT_AREA])[:_MAX_FRAGMENTS]
-    if not keep:
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
+    area = stats[:, cv2.CC_STAT_AREA]
+    keep = 1 + np.flatnonzero(area[1:] >= min_length)
+    keep = keep[np.argsort(-area[keep], kind="stable")][:_MAX_FRAGMENTS]
+    if not keep.size:
         return []
-    v, u = np.nonzero(labels)
+    v, u = np.nonzero(cut)  # the labelled pixels
     lab = labels[v, u]
     order = np.argsort(lab, kind="stable")
     u, v, lab = u[order], v[order], lab[order]

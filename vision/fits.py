@@ -22,8 +22,9 @@ from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, samp
 def _normalise(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     pts = np.asarray(pts, dtype=float)
     m = pts.mean(axis=0)
-    s = float(np.sqrt(((pts - m) ** 2).sum(axis=1).mean())) or 1.0
-    return (pts - m) / s, m, s
+    d = pts - m
+    s = float(np.sqrt((d * d).sum(axis=1).mean())) or 1.0
+    return d / s, m, s
 
 
 def _denormalise(coeffs: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
@@ -41,13 +42,22 @@ def _design(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack([u * u, u * v, v * v]), np.column_stack([u, v, np.ones_like(u)])
 
 
+def _scatter(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blocks ``D1^T D1, D1^T D2, D2^T D2`` of the scatter matrix of the design ``[D1 D2]`` (:func:`_design`)
+    of normalised points ``x`` (N, 2), from one product."""
+    u, v = x[:, 0], x[:, 1]
+    D = np.empty((len(x), 6))
+    D[:, 0], D[:, 1], D[:, 2], D[:, 3], D[:, 4], D[:, 5] = u * u, u * v, v * v, u, v, 1.0
+    S = D.T @ D
+    return S[:3, :3], S[:3, 3:], S[3:, 3:]
+
+
 def fit_direct(pts: np.ndarray) -> np.ndarray | None:
     """Direct least-squares ellipse (Halir & Flusser); conic vector, or None for < 6 or degenerate points."""
     if len(pts) < 6:
         return None
     x, m, s = _normalise(pts)
-    D1, D2 = _design(x)
-    S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
+    S1, S2, S3 = _scatter(x)
     try:
         T = -np.linalg.solve(S3, S2.T)
     except np.linalg.LinAlgError:
@@ -228,6 +238,15 @@ def rms_residual(e: Ellipse, pts: np.ndarray) -> float:
     return float(np.sqrt((sampson_distance(conic_from_ellipse(e), np.asarray(pts, dtype=float)) ** 2).mean()))
 
 
+def median(x: np.ndarray) -> float:
+    """Median of the finite 1-D array ``x``: :func:`numpy.median`'s value without its overhead."""
+    h = x.size // 2
+    if x.size % 2:
+        return float(np.partition(x, h)[h])
+    p = np.partition(x, (h - 1, h))
+    return float((p[h - 1] + p[h]) / 2)
+
+
 def robust_fit(pts: np.ndarray, rounds: int = 3, k: float = 3.0, floor_px: float = 0.3
                ) -> tuple[Ellipse, np.ndarray] | None:
     """Direct fit with iterative rejection of points farther than ``k`` robust sigmas (>= ``floor_px``).
@@ -245,7 +264,7 @@ def robust_fit(pts: np.ndarray, rounds: int = 3, k: float = 3.0, floor_px: float
         if e is None:
             return None
         d = sampson_distance(coeffs, pts)
-        sigma = 1.4826 * float(np.median(d[keep]))
+        sigma = 1.4826 * float(median(d[keep]))
         new = d <= max(k * sigma, floor_px)
         if new.sum() < 6:
             return None

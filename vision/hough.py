@@ -37,7 +37,12 @@ MAX_ELLIPSES = 2
 
 def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Difference of line angles modulo pi, in [0, pi/2]."""
-    d = np.abs(np.remainder(a - b, np.pi))
+    x = a - b
+    if np.all(np.abs(x) <= 2.0 * np.pi):  # np.remainder's value by exact shifts, at a fraction of its cost
+        x = np.where(x >= np.pi, x - np.pi, np.where(x <= -np.pi, x + np.pi, x))
+        d = np.where(x < 0, x + np.pi, x)
+    else:
+        d = np.remainder(x, np.pi)
     return np.minimum(d, np.pi - d)
 
 

@@ -70,14 +70,16 @@ def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int
     base, normal = ellipse.points(n)
     h, w = image.shape
     offsets = np.arange(-half_width, half_width + 1e-9, STEP_PX)
-    ends = [base + normal * offsets[0], base + normal * offsets[-1]]
-    ok = np.all([(e[:, 0] >= 1) & (e[:, 0] <= w - 2) & (e[:, 1] >= 1) & (e[:, 1] <= h - 2) for e in ends], axis=0)
+    ok = np.ones(len(base), dtype=bool)
+    for end in (offsets[0], offsets[-1]):
+        x, y = base[:, 0] + normal[:, 0] * end, base[:, 1] + normal[:, 1] * end
+        ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
     base, normal = base[ok], normal[ok]
     if len(base) == 0:
         return base, normal, offsets, np.zeros((0, offsets.size))
-    xy = base[:, None, :] + normal[:, None, :] * offsets[None, :, None]
-    mx = xy[..., 0].astype(np.float32)
-    my = xy[..., 1].astype(np.float32)
+    # one coordinate at a time: (K, M) arrays, not a (K, M, 2) broadcast with its short inner loop
+    mx = (base[:, 0, None] + normal[:, 0, None] * offsets).astype(np.float32)
+    my = (base[:, 1, None] + normal[:, 1, None] * offsets).astype(np.float32)
     prof = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
     # smooth along the normal (sigma 1 px) before differentiating: noise, not the edge, is what goes
     prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=1.0 / STEP_PX, sigmaY=1e-3).astype(np.float64)

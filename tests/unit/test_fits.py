@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, sampson_distance
-from vision.fits import fit_bookstein, fit_direct, fit_geometric, fit_trace, goodness, robust_fit
+from vision.fits import fit_bookstein, fit_direct, fit_geometric, fit_trace, goodness, median, robust_fit
 
 ellipses = st.builds(
     lambda cx, cy, a, asp, ang: Ellipse((cx, cy), (a, a * asp), ang),
@@ -81,3 +81,9 @@ def test_goodness_and_robust_fit_reject_outliers():
     got, inliers = robust_fit(noisy)
     assert inliers.sum() == pytest.approx(270, abs=3)
     assert _close(got, e, 0.2, 0.2)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 151, 360])
+def test_median_is_numpys(n):
+    x = np.random.default_rng(n).normal(size=n)
+    assert median(x) == float(np.median(x))

@@ -60,3 +60,12 @@ def test_search_finds_the_ellipse_among_clutter(seed):
     assert np.hypot(*np.subtract(e.center_px, truth.center_px)) < 2.0
     assert abs(e.axes_px[0] - truth.axes_px[0]) < 3.0 and abs(e.axes_px[1] - truth.axes_px[1]) < 3.0
     assert rate >= hough.MIN_VOTE_RATE and inliers[:900].mean() > 0.8 and inliers[900:].mean() < 0.1
+
+
+@pytest.mark.parametrize("scale", [1.0, 3.0])
+def test_angle_diff_is_the_remainder_modulo_pi(scale):
+    rng = np.random.default_rng(7)
+    a = np.concatenate([rng.uniform(-np.pi, np.pi, 20000) * scale, [np.pi, -np.pi, 0.0, -np.pi]])
+    b = np.concatenate([rng.uniform(0.0, np.pi, 20000), [0.0, np.pi, np.pi, np.pi]])
+    d = np.abs(np.remainder(a - b, np.pi))
+    assert np.array_equal(hough._angle_diff(a, b), np.minimum(d, np.pi - d))
