@@ -3,7 +3,7 @@
 Each fragment of the shared edge map gets two fits, the Bookstein-constrained linear least squares
 and the geometric Gauss-Newton fit started from the trace-constrained linear fit; each fit must
 pass the goodness check and the recipe's ranges (as the outer border or as the inner one).
-Candidates that do not agree (centre, aspect ratio) with the best-supported group are outliers. What remains
+Candidates whose centre or aspect ratio is far from the others' median are outliers. What remains
 is ordered by the reel type's preference, the larger ellipse first (paper, tags) or the smaller
 (outer envelope), near-duplicates merged.
 """
@@ -55,21 +55,14 @@ def fragment_fits(frag: np.ndarray, plausible=lambda e: True) -> list[tuple[Elli
 
 
 def remove_outliers(cands: list[tuple[Ellipse, float]]) -> list[tuple[Ellipse, float]]:
-    """Keep the candidates that agree with the best-supported one: centre within :data:`OUTLIER_CENTRE`
-    of the larger major axis and aspect ratio within :data:`OUTLIER_ASPECT`. The best-supported
-    candidate is the one most others agree with; when several groups are equally supported (two
-    fragments of a streak beside two of the core), all of them stay for the checks to decide.
-    """
+    """Drop candidates whose centre or aspect ratio is far from the median of all."""
     if len(cands) < 3:
         return cands
     centres = np.array([e.center_px for e, _ in cands])
     aspects = np.array([e.aspect for e, _ in cands])
-    major = np.array([e.axes_px[0] for e, _ in cands])
-    dc = np.linalg.norm(centres[:, None, :] - centres[None, :, :], axis=2)
-    agree = ((dc <= OUTLIER_CENTRE * np.maximum(major[:, None], major[None, :]))
-             & (np.abs(aspects[:, None] - aspects[None, :]) <= OUTLIER_ASPECT))
-    support = agree.sum(axis=1)
-    keep = agree[support == support.max()].any(axis=0)
+    major = float(np.median([e.axes_px[0] for e, _ in cands]))
+    dc = np.linalg.norm(centres - np.median(centres, axis=0), axis=1)
+    keep = (dc <= OUTLIER_CENTRE * major) & (np.abs(aspects - np.median(aspects)) <= OUTLIER_ASPECT)
     return [c for c, k in zip(cands, keep) if k]
 
 
