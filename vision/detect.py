@@ -65,6 +65,8 @@ INNER_AGREEMENT_RAD = np.deg2rad(4.0)  # the inner border's own axis and the two
                                        # gross check, the lit tube wall biases the former by up to ~3.5 deg
 UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement settles needs its far end to
                                # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
+OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the outside-in refinement's search
+                         # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 
 
@@ -150,6 +152,11 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
                        ) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
+    A candidate that does not refine where it is may lie between the two borders (a coarse
+    contour of a blurred or dim annulus): unless both borders are wanted, it is refined again with
+    a window as wide as the annulus from outside in (:func:`vision.refine.refine` with
+    ``outermost``), which settles on the outer border.
+
     Once the candidate's border is known, its concentric partner (the annulus's other border) is
     refined too where it shows, and the pose is fitted to both borders' points at once (two
     concentric coplanar circles of known radii). The reported ellipse is the outer border's when
@@ -164,6 +171,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         return None, why
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     ref = refine(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
+    if ref is None and not recipe.both_borders:  # it may lie between the two borders: the outer one, from outside
+        ref = refine(image_f, camera, candidate, float(np.clip(OUTERMOST_WINDOW * gap, 2.0, 30.0)), outermost=True)
     unsettled = ref is None and recipe.both_borders
     if unsettled:  # a faint, patchy border that does not settle on its own: weaker evidence
         ref = refine_faint(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))

@@ -2,7 +2,9 @@
 
 Along the normals of the candidate the full-resolution image is sampled (bilinear), the strongest
 step of the dominant polarity nearest the candidate is located to sub-pixel by a parabola through
-the derivative, and the ellipse is refitted robustly; twice, with a narrowing window. The edge
+the derivative, and the ellipse is refitted robustly; twice, with a narrowing window. (A
+candidate that may lie between two borders of one polarity can take each normal's outermost
+strong step instead in the wide passes, and so settle on the outer border.) The edge
 points are then undistorted through the camera model (with lens distortion the image of a circle
 is not an ellipse) and fitted again, first by the direct fit and then by the geometric
 (orthogonal-distance) Gauss-Newton fit, whose RMS residual is the refined fit's quality.
@@ -24,6 +26,7 @@ STEP_PX = 0.5
 NOISE_SIGMAS = 1.5   # an edge step must stand this many robust sigmas of the derivative above noise
 MAX_PASSES = 4       # wide-window passes until the ellipse stops moving
 CONVERGED_PX = 0.5
+OUTERMOST_SHARE = 0.5  # a step this share of a normal's strongest counts for the outermost one
 
 
 @dataclass(frozen=True)
@@ -88,11 +91,13 @@ def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int
 
 
 def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarity: float | None,
-                 noise: float | None = None) -> tuple[np.ndarray, float, float]:
+                 noise: float | None = None, outermost: bool = False) -> tuple[np.ndarray, float, float]:
     """Sub-pixel edge points near ``ellipse``, the signed median step and the derivative's noise level.
 
-    ``noise`` (robust sigma of the derivative along the normals) is estimated here when not given;
-    estimate it on a wide window, where most samples are off the edge.
+    Per normal the strongest step of the polarity is taken or, with ``outermost``, the outermost
+    step at least :data:`OUTERMOST_SHARE` of that normal's strongest. ``noise`` (robust sigma of
+    the derivative along the normals) is estimated here when not given; estimate it on a wide
+    window, where most samples are off the edge.
     """
     base, normal, offsets, deriv = edge_profiles(image, ellipse, half_width)
     if len(base) == 0:
@@ -102,6 +107,11 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
         polarity = 1.0 if np.median(strongest) >= 0 else -1.0
     d = deriv * polarity
     k = np.argmax(d, axis=1)
+    if outermost:
+        mid = d[:, 1:-1]
+        floor = OUTERMOST_SHARE * d[np.arange(len(d)), k]
+        strong = (mid >= d[:, :-2]) & (mid > d[:, 2:]) & (mid >= floor[:, None])  # local peaks, k - 1
+        k = np.where(strong.any(axis=1), offsets.size - 2 - np.argmax(strong[:, ::-1], axis=1), k)
     peak = d[np.arange(len(d)), k]
     ref = np.median(peak)
     if noise is None:
@@ -121,11 +131,11 @@ def subpixel_offsets(d: np.ndarray, rows: np.ndarray, k: np.ndarray, offsets: np
     return offsets[k] + np.clip(shift, -0.5, 0.5) * STEP_PX
 
 
-def _pass(image: np.ndarray, e: Ellipse, width: float, polarity: float | None, noise: float | None
-          ) -> tuple[Ellipse, np.ndarray, float, float] | None:
+def _pass(image: np.ndarray, e: Ellipse, width: float, polarity: float | None, noise: float | None,
+          outermost: bool = False) -> tuple[Ellipse, np.ndarray, float, float] | None:
     """One refinement pass: the robust fit to the edge points near ``e`` (ellipse, inlier points,
     contrast, noise level)."""
-    pts, contrast, noise = _edge_points(image, e, width, polarity, noise)
+    pts, contrast, noise = _edge_points(image, e, width, polarity, noise, outermost)
     if len(pts) < 20:
         return None
     fit = robust_fit(pts)
@@ -140,18 +150,24 @@ def _moved(a: Ellipse, b: Ellipse) -> float:
                      abs(a.axes_px[0] - b.axes_px[0]) / 2, abs(a.axes_px[1] - b.axes_px[1]) / 2))
 
 
-def refine(image: np.ndarray, camera: CameraModel, candidate: Ellipse, half_width: float) -> Refined | None:
+def refine(image: np.ndarray, camera: CameraModel, candidate: Ellipse, half_width: float,
+           outermost: bool = False) -> Refined | None:
     """Refine ``candidate`` (full-resolution image px) on ``image``; None when no ellipse holds.
 
     Parameters
     ----------
     half_width : float
         Half-length of the first search window along the normals, px; keep it below half the gap to
-        any neighbouring border (the other side of the core's annulus).
+        any neighbouring border (the other side of the core's annulus), or, with ``outermost``,
+        below the gap from the outermost border to any texture outside it.
+    outermost : bool
+        The wide passes take each normal's outermost strong step (a candidate lying between two
+        borders of one polarity, as a core's annulus, settles on the outer one), the last narrow
+        pass the strongest one as always.
     """
     e, polarity, noise = candidate, None, None
     for _ in range(MAX_PASSES):  # wide passes until the ellipse settles on its edges
-        step = _pass(image, e, half_width, polarity, noise)
+        step = _pass(image, e, half_width, polarity, noise, outermost)
         if step is None:
             return None
         new, pts, contrast, noise = step

@@ -12,11 +12,12 @@ from motion.pose import frame_with_z
 from vision.contour import contour_candidates
 from vision.detect import Detection, detect_core
 from vision.edges import WorkImage
-from vision.ellipse import ellipse_from_conic
+from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
 from vision.hough import hough_candidates
 from vision.rbrown import rbrown_candidates
 from vision.recipes import REEL_TYPES, builtin_recipe, load_recipe
+from vision.refine import refine
 
 MODEL = CameraModel(2064, 1544, np.array([[3486.4, 0.0, 1036.1], [0.0, 3483.1, 768.3], [0.0, 0.0, 1.0]]),
                     np.array([-0.08, 0.10, 4e-4, -3e-4, 0.0]))
@@ -114,6 +115,24 @@ def test_contour_method_finds_a_core_merged_with_a_shelfs_shadow(scene):
     best = min(max(np.hypot(*np.subtract(c.center_px, outer.center_px)), abs(c.axes_px[0] - outer.axes_px[0]) / 2,
                    abs(c.axes_px[1] - outer.axes_px[1]) / 2) for c in cands)
     assert best < 6.0
+
+
+def test_outside_in_refinement_settles_on_the_outer_border_from_between_the_borders():
+    # a dark hole: the inner border is the stronger step, and a candidate midway between the borders
+    truth = _view(0.6, 25.0, 2.0, (-0.02, 0.01))
+    image = draw_core(truth, np.random.default_rng(3), levels=(5, 120, 190)).astype(np.float32)
+    outer, inner = _border(truth, 0.085), _border(truth, 0.077)
+    mid = Ellipse(tuple(np.add(outer.center_px, inner.center_px) / 2), tuple(np.add(outer.axes_px, inner.axes_px) / 2),
+                  outer.angle_deg)
+    gap = (outer.axes_px[1] - inner.axes_px[1]) / 2
+
+    def off(a, b):
+        return max(np.hypot(*np.subtract(a.center_px, b.center_px)), *np.abs(np.subtract(a.axes_px, b.axes_px)) / 2)
+
+    assert off(refine(image, MODEL, mid, 0.75 * gap).image, inner) < 0.5  # the strongest step: the inner border
+    assert off(refine(image, MODEL, mid, 0.75 * gap, outermost=True).image, outer) < 0.5
+    # from the inner border the window does not reach the outer one: it stays where it is
+    assert off(refine(image, MODEL, inner, 0.75 * gap, outermost=True).image, inner) < 0.5
 
 
 def test_policy_finds_the_core_with_an_accurate_pose(scene):
