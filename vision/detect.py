@@ -11,10 +11,11 @@ against the hint, the dark hole inside the inner border, an evenly lit annulus (
 faint outer borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`). A faint border's candidate that does not settle under the refinement
 is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
-the far end, not only not contradicted. Which of the two pose solutions is real is told
-by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. The first
-method that leaves exactly one core, with no other core seen, wins. Any doubt gives
-``found=False`` with the reason.
+the far end, not only not contradicted; one refused after its two borders' fit gets a second
+pass from where that fit puts the inner border, in a narrow window. Which of the two pose
+solutions is real is told by the axis hint and by the inside of the core's tube
+(:mod:`vision.tube`), which must not contradict each other. The first method that leaves exactly
+one core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement sett
                                # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
 OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the outside-in refinement's search
                          # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
+SECOND_PASS_WINDOW_PX = 3.0  # a faint candidate's second pass: where its two-border fit puts the inner border
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 
 
@@ -163,34 +165,63 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     it refined, else the inner one's. A candidate that got as far as a known border, a pose inside
     the recipe and an axis along the hint is a core in view: its centre (m, camera frame) is
     appended to ``seen`` whether or not it passes the remaining checks.
+
+    For faint borders (``recipe.both_borders``) a candidate refused after its two borders' fit,
+    with that fit's axis within the hint's tolerance, gets a second pass from where the fit puts
+    the inner border, refined in a narrow window (:data:`SECOND_PASS_WINDOW_PX`): a candidate a few
+    px off lets the first refinement's window reach the lit tube wall's edge beside the inner
+    border, and take it for the border. The second pass must pass every check itself; its
+    refusal leaves the first one's.
+    """
+    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen)
+    if (accepted is None and fit is not None and recipe.both_borders
+            and axis_reason(fit.pose.normal, hint, recipe) is None):
+        start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
+        if start is not None:
+            again, why_again, _ = _evaluate(start, method, image_f, camera, recipe, hint, seen,
+                                            SECOND_PASS_WINDOW_PX)
+            if again is not None:
+                return again, why_again
+    return accepted, why
+
+
+def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
+              hint: np.ndarray | None, seen: list | None, window_px: float | None = None
+              ) -> tuple[Accepted | None, str, ConcentricFit | None]:
+    """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
+    borders' two-border fit when one was made (also when a later check refuses).
+
+    ``window_px`` is the candidate's refinement window (half-width, px); None: from the annulus's
+    width.
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
     why = border_shape_reason(candidate, recipe)  # a candidate may be either border
     if why:
-        return None, why
+        return None, why, None
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
-    ref = refine(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
+    window = float(np.clip(0.4 * gap, 2.0, 15.0)) if window_px is None else window_px
+    ref = refine(image_f, camera, candidate, window)
     if ref is None and not recipe.both_borders:  # it may lie between the two borders: the outer one, from outside
         ref = refine(image_f, camera, candidate, float(np.clip(OUTERMOST_WINDOW * gap, 2.0, 30.0)), outermost=True)
     unsettled = ref is None and recipe.both_borders
     if unsettled:  # a faint, patchy border that does not settle on its own: weaker evidence
-        ref = refine_faint(image_f, camera, candidate, float(np.clip(0.4 * gap, 2.0, 15.0)))
+        ref = refine_faint(image_f, camera, candidate, window)
     if ref is None:
-        return None, "no ellipse on the full-resolution edges"
+        return None, "no ellipse on the full-resolution edges", None
     why = fit_reason(ref.residual_px, ref.support, recipe)
     if why:
-        return None, why
+        return None, why, None
     # the choice between the two solutions does not depend on the radius (it only scales the centre)
     pose, why, bisector = _refined_pose(ref, camera, recipe, hint, image_f)
     if pose is None:
-        return None, why
+        return None, why, None
     evidence = border_evidence(image_f, camera, ref, pose, outer_r, ratio)
     border = None if evidence is None else evidence.decide()
     if border is None:
         ev = "" if evidence is None else (f" (inner partner {evidence.inner_partner:.2f}, "
                                           f"outer partner {evidence.outer_partner:.2f})")
-        return None, "cannot tell which core border was found" + ev
+        return None, "cannot tell which core border was found" + ev, None
     # the other border: its concentric partner, refined too when it is there
     partner = partner_ellipse(pose, outer_r, ratio if border == "outer" else 1.0 / ratio, camera)
     gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0 if partner is not None else 0.0
@@ -203,12 +234,13 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     if other is not None and (other.residual_px > recipe.max_residual_px or other.support < PARTNER_SUPPORT):
         other = None
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
+    faint_fit = None
     if recipe.both_borders:
         if other is None:
-            return None, "only one core border refines (the recipe wants both)"
+            return None, "only one core border refines (the recipe wants both)", None
         faint_fit, why = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
-        if faint_fit is None:
-            return None, why
+        if why:
+            return None, why, faint_fit
     if border == "inner":
         pose = CirclePose(pose.center * ratio, pose.normal)
     main, main_border = (ref_o, "outer") if ref_o is not None else (ref_i, "inner")
@@ -221,12 +253,12 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
                    for r, b in ((ref_o, "outer"), (ref_i, "inner")) if r is not None]
         fit = fit_concentric(borders, camera.K, pose)
         if fit is None or fit.rms_px > recipe.max_residual_px:
-            return None, "the borders do not fit one circle pose"
+            return None, "the borders do not fit one circle pose", None
         pose, spread = fit.pose, fit.spread
     outer_eq = main.image if main_border == "outer" else _scaled_axes(main.image, 1.0 / ratio)
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
     if why:
-        return None, why
+        return None, why, faint_fit
     if seen is not None:
         seen.append(pose.center)
     why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness)
@@ -239,18 +271,19 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                              UNSETTLED_FAR_END_SHARE if unsettled else None)
     if why:
-        return None, why
+        return None, why, faint_fit
     why = spread_reason(spread, recipe)
     if why:
-        return None, why
+        return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)
-    return Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread), ""
+    return Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread), "", faint_fit
 
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,
                      hint: np.ndarray | None, image_f: np.ndarray, found: tuple[str, CirclePose]
                      ) -> tuple[ConcentricFit | None, str]:
-    """Both borders fitted to one circle pose with the faint outer border's radius free, or why not.
+    """Both borders fitted to one circle pose with the faint outer border's radius free, and why it
+    is refused ('' when it is not); the fit is None when none holds the points.
 
     ``found`` is the candidate's border (``outer`` or ``inner``) and its chosen pose taken as the
     outer border (:func:`_refined_pose`), which is not solved again here.
@@ -285,17 +318,17 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
         return None, "the borders do not fit one circle pose"
     off = fit.radii[0] / outer_r - 1.0
     if abs(off) > FAINT_RADIUS_REL:
-        return None, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
+        return fit, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
     own, why = own_pose(ref_o, "outer")
     if own is None:
-        return None, f"outer border: {why}"
+        return fit, f"outer border: {why}"
     ang = float(np.arccos(np.clip(own.normal @ fit.pose.normal, -1.0, 1.0)))
     if ang > OUTER_AGREEMENT_RAD:
-        return None, (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
+        return fit, (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
                       f"(limit {np.rad2deg(OUTER_AGREEMENT_RAD):.1f} deg)")
     ang = float(np.arccos(np.clip(start.normal @ fit.pose.normal, -1.0, 1.0)))
     if ang > INNER_AGREEMENT_RAD:
-        return None, (f"the inner border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
+        return fit, (f"the inner border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
                       f"(limit {np.rad2deg(INNER_AGREEMENT_RAD):.1f} deg)")
     return fit, ""
 

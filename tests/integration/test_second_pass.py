@@ -1,0 +1,41 @@
+"""The faint border's second pass: a candidate refused at first, refined again from its two-border fit."""
+
+import numpy as np
+import pytest
+
+from bench.views import make_view, occluders_for
+from fakes.camera import true_camera_model
+from fakes.render import render
+from motion.pose import se3_from_ur
+from vision.detect import METHODS, MAX_CANDIDATES, _evaluate, detect_core
+from vision.edges import WorkImage
+from vision.recipes import builtin_recipe
+
+MODEL = true_camera_model()
+
+
+def _bench_view(index: int, seed: int = 2026):
+    """View ``index`` of the benchmark's set ``seed``, rendered as ``make bench`` renders it."""
+    args, meta = make_view(index, "envelope", seed * 100_003 + index, MODEL)
+    image = render(args["scene"], args["cam2base"], MODEL, np.random.default_rng(args["render_seed"]),
+                   exposure=args["exposure"], blur_px=args["blur_px"], motion_blur_px=args["motion_blur_px"],
+                   noise=args["noise"], occluders=[o for s in args["occluder_seeds"] for o in occluders_for(s, MODEL)])
+    return image, se3_from_ur(meta["reel2cam"]), np.asarray(meta["axis_hint"])
+
+
+@pytest.mark.parametrize("index", [17, 47])
+def test_a_candidate_refused_at_first_is_found_by_its_second_pass(index):
+    image, truth, hint = _bench_view(index)
+    recipe = builtin_recipe("envelope")
+    det = detect_core(image, recipe, MODEL, hint)
+    assert det.found, det.reason
+    est = det.reel2cam
+    axis = np.rad2deg(np.arccos(np.clip(est.rotation[:, 2] @ truth.rotation[:, 2], -1.0, 1.0)))
+    assert axis <= 1.0
+    assert np.linalg.norm(est.translation - truth.translation) <= 0.005
+    # the first pass alone refuses every candidate of the method that found the core
+    work = WorkImage.of(image)
+    image_f = image.astype(np.float32)
+    for cand in METHODS[det.method](work, recipe)[:MAX_CANDIDATES]:
+        accepted, why, _ = _evaluate(cand, det.method, image_f, MODEL, recipe, hint, [])
+        assert accepted is None and why
