@@ -5,8 +5,9 @@ at a level taken from its histogram (Otsu's split), dark pixels being the core; 
 contour appears the image is blurred further and tried again. A proper contour encloses an area
 in the recipe's range, its least-squares ellipse has a "goodness" (mean distance of the
 contour points to the fit) below the recipe's ``max_goodness`` and a size and shape the recipe
-allows for one of the core's borders (a shelf's lit face is a proper contour of no core). Contour
-points on the image border are left out of the fit (a core partly out of frame).
+allows for one of the core's borders (a shelf's lit face is a proper contour of no core), centred
+in the image (the framing puts the core's centre in view). Contour points on the image border are
+left out of the fit (a core partly out of frame).
 
 When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
 (a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
@@ -141,8 +142,8 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
                 continue
             if goodness(coeffs, pts) / f > recipe.max_goodness:
                 continue
-            if border_shape_reason(e.scaled(1.0 / f), recipe):
-                continue  # not a core border (a shelf's face, a strap): not a proper contour
+            if border_shape_reason(e.scaled(1.0 / f), recipe) or not _centred_inside(e, w, h):
+                continue  # not the framed core's border (a shelf's face, a neighbour): not a proper contour
             found.append(e.scaled(1.0 / f))
         if found:
             return found
@@ -169,10 +170,18 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
             e = ellipse_from_conic(coeffs)
             if e is None or not lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
                 continue
+            if not _centred_inside(e, w, h):
+                continue
             e = e.scaled(1.0 / f)
             if not border_shape_reason(e, recipe) and not any(_same(e, g) for g in found):
                 found.append(e)
     return found
+
+
+def _centred_inside(e: Ellipse, w: int, h: int) -> bool:
+    """Whether the centre of ``e`` lies in a ``w`` x ``h`` image (the framing puts the core's centre in
+    view, its border at most partly out of it)."""
+    return 0.0 <= e.center_px[0] <= w - 1 and 0.0 <= e.center_px[1] <= h - 1
 
 
 def _same(a: Ellipse, b: Ellipse) -> bool:

@@ -103,15 +103,17 @@ def test_each_method_finds_a_core_border(scene, method):
 
 def test_contour_method_finds_a_core_merged_with_a_shelfs_shadow(scene):
     # a shelf's dark front across the top of the core, from side to side, with its lit edge above:
-    # the core's dark region merges with the shadow, and the lit edge is a proper contour of no core
+    # the core's dark region merges with the shadow, and the lit edge is a proper contour of no core;
     truth, image = scene
     outer = _border(truth, 0.085)
     cy, b = outer.center_px[1], outer.axes_px[1] / 2
     image = image.copy()
     image[: int(cy - 0.4 * b), :] = 50
     image[int(cy - 1.5 * b): int(cy - 1.2 * b), 300:1800] = 200
+    # and a neighbouring pile's core centred just outside the image: a proper contour, but not the framed core's
+    cv2.ellipse(image, (-150, 1150), (300, 280), 0, 0, 360, 40, -1)
     cands = contour_candidates(WorkImage.of(image), builtin_recipe("paper"))
-    assert cands and all(c.aspect >= 0.7 for c in cands)
+    assert cands and all(c.aspect >= 0.7 and c.center_px[0] >= 0 for c in cands)
     best = min(max(np.hypot(*np.subtract(c.center_px, outer.center_px)), abs(c.axes_px[0] - outer.axes_px[0]) / 2,
                    abs(c.axes_px[1] - outer.axes_px[1]) / 2) for c in cands)
     assert best < 6.0
