@@ -19,7 +19,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
-from vision.fits import fit_geometric, geometric_covariance, robust_fit
+from vision.fits import fit_geometric, geometric_covariance, median, robust_fit
 
 NORMALS = 360
 STEP_PX = 0.5
@@ -104,7 +104,7 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
         return np.zeros((0, 2)), 0.0, 0.0
     if polarity is None:
         strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
-        polarity = 1.0 if np.median(strongest) >= 0 else -1.0
+        polarity = 1.0 if median(strongest) >= 0 else -1.0
     d = deriv * polarity
     k = np.argmax(d, axis=1)
     if outermost:
@@ -113,13 +113,13 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
         strong = (mid >= d[:, :-2]) & (mid > d[:, 2:]) & (mid >= floor[:, None])  # local peaks, k - 1
         k = np.where(strong.any(axis=1), offsets.size - 2 - np.argmax(strong[:, ::-1], axis=1), k)
     peak = d[np.arange(len(d)), k]
-    ref = np.median(peak)
+    ref = median(peak)
     if noise is None:
         noise = 1.4826 * float(np.median(np.abs(deriv - np.median(deriv, axis=1, keepdims=True))))
     good = (peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
     k, base, normal, d, peak = k[good], base[good], normal[good], d[good], peak[good]
     s = subpixel_offsets(d, np.arange(len(k)), k, offsets)
-    return base + normal * s[:, None], polarity * float(np.median(peak)) if len(peak) else 0.0, noise
+    return base + normal * s[:, None], polarity * median(peak) if len(peak) else 0.0, noise
 
 
 def subpixel_offsets(d: np.ndarray, rows: np.ndarray, k: np.ndarray, offsets: np.ndarray) -> np.ndarray:
