@@ -11,9 +11,9 @@ against the hint, the dark hole inside the inner border, an evenly lit annulus (
 faint outer borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`). A faint border's candidate that does not settle under the refinement
 is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
-the far end, not only not contradicted; one refused after its two borders' fit gets a second
-pass from where that fit puts the inner border, in a narrow window. Which of the two pose
-solutions is real is told by the axis hint and by the inside of the core's tube
+the far end, not only not contradicted; one refused after its two borders' fit gets further
+passes, each from where the last fit puts the inner border, in a narrow window. Which of the two
+pose solutions is real is told by the axis hint and by the inside of the core's tube
 (:mod:`vision.tube`), which must not contradict each other. The first method that leaves exactly
 one core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason.
 """
@@ -68,7 +68,8 @@ UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement sett
                                # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
 OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the outside-in refinement's search
                          # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
-SECOND_PASS_WINDOW_PX = 3.0  # a faint candidate's second pass: where its two-border fit puts the inner border
+MORE_PASSES = 4           # further passes of a faint candidate, each from the last two-border fit's inner border ...
+MORE_PASS_WINDOW_PX = 3.0  # ... refined within this of it
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 
 
@@ -167,21 +168,23 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     appended to ``seen`` whether or not it passes the remaining checks.
 
     For faint borders (``recipe.both_borders``) a candidate refused after its two borders' fit,
-    with that fit's axis within the hint's tolerance, gets a second pass from where the fit puts
-    the inner border, refined in a narrow window (:data:`SECOND_PASS_WINDOW_PX`): a candidate a few
-    px off lets the first refinement's window reach the lit tube wall's edge beside the inner
-    border, and take it for the border. The second pass must pass every check itself; its
-    refusal leaves the first one's.
+    with that fit's axis within the hint's tolerance, gets another pass from where the fit puts
+    the inner border, refined in a narrow window (:data:`MORE_PASS_WINDOW_PX`), and so on, up to
+    :data:`MORE_PASSES` times: a candidate a few px off lets the first refinement's window reach
+    the lit tube wall's edge beside the inner border and take it for the border, and each fit
+    (which uses only the border's part clear of the wall) starts the next one closer. Each pass
+    must pass every check itself; when none does, the first pass's reason stands.
     """
     accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen)
-    if (accepted is None and fit is not None and recipe.both_borders
-            and axis_reason(fit.pose.normal, hint, recipe) is None):
+    for _ in range(MORE_PASSES if recipe.both_borders else 0):
+        if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
+            break
         start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
-        if start is not None:
-            again, why_again, _ = _evaluate(start, method, image_f, camera, recipe, hint, seen,
-                                            SECOND_PASS_WINDOW_PX)
-            if again is not None:
-                return again, why_again
+        if start is None:
+            break
+        again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX)
+        if again is not None:
+            return again, why_again
     return accepted, why
 
 

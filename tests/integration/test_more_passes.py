@@ -1,4 +1,4 @@
-"""The faint border's second pass: a candidate refused at first, refined again from its two-border fit."""
+"""A faint candidate refused at first, refined again from its two-border fit (further passes)."""
 
 import numpy as np
 import pytest
@@ -24,7 +24,7 @@ def _bench_view(index: int, seed: int = 2026):
 
 
 @pytest.mark.parametrize("index", [17, 47])
-def test_a_candidate_refused_at_first_is_found_by_its_second_pass(index):
+def test_a_candidate_refused_at_first_is_found_by_a_further_pass(index):
     image, truth, hint = _bench_view(index)
     recipe = builtin_recipe("envelope")
     det = detect_core(image, recipe, MODEL, hint)
