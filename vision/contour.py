@@ -39,7 +39,7 @@ MIN_TRIM_POINTS = 60      # shortest contour worth trimming (and shortest arc fi
 CORNER_STEP = 4           # px along the contour over which its turning is measured
 CORNER_RAD = np.deg2rad(35.0)  # a turn sharper than this is a corner (an occluder's edge meets the hole)
 MIN_ARC_SHARE = 0.3       # of its ellipse's perimeter, the shortest arc whose fit counts
-SAME_PX = 1.0             # full-resolution px: fallback candidates closer than this are one
+SAME_SHARE = 0.25         # of the annulus width: fallback candidates closer than this refine to one border
 
 
 def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
@@ -173,7 +173,7 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
             if not _centred_inside(e, w, h):
                 continue
             e = e.scaled(1.0 / f)
-            if not border_shape_reason(e, recipe) and not any(_same(e, g) for g in found):
+            if not border_shape_reason(e, recipe) and not any(_same(e, g, recipe.radius_ratio) for g in found):
                 found.append(e)
     return found
 
@@ -184,7 +184,9 @@ def _centred_inside(e: Ellipse, w: int, h: int) -> bool:
     return 0.0 <= e.center_px[0] <= w - 1 and 0.0 <= e.center_px[1] <= h - 1
 
 
-def _same(a: Ellipse, b: Ellipse) -> bool:
-    """Whether two candidates differ by less than :data:`SAME_PX` in centre and axes."""
-    return (float(np.hypot(*np.subtract(a.center_px, b.center_px))) < SAME_PX
-            and bool(np.all(np.abs(np.subtract(a.axes_px, b.axes_px)) < SAME_PX)))
+def _same(a: Ellipse, b: Ellipse, ratio: float) -> bool:
+    """Whether two candidates differ in centre and semi-axes by less than :data:`SAME_SHARE` of the
+    annulus width (``1 - ratio`` of the semi-minor axis): they refine to the same border."""
+    tol = SAME_SHARE * (1.0 - ratio) * min(a.axes_px[1], b.axes_px[1]) / 2.0
+    return (float(np.hypot(*np.subtract(a.center_px, b.center_px))) < tol
+            and bool(np.all(np.abs(np.subtract(a.axes_px, b.axes_px)) / 2.0 < tol)))

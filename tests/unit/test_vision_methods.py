@@ -137,6 +137,14 @@ def test_outside_in_refinement_settles_on_the_outer_border_from_between_the_bord
     assert off(refine(image, MODEL, inner, 0.75 * gap, outermost=True).image, inner) < 0.5
 
 
+def test_contour_fallback_candidates_within_a_quarter_of_the_annulus_are_one():
+    from vision.contour import _same
+    a = Ellipse((1000.0, 700.0), (600.0, 540.0), 30.0)  # paper: the annulus is 25 px wide at this size
+    assert _same(a, Ellipse((1004.0, 703.0), (608.0, 550.0), 32.0), 77 / 85)   # 5 px: the same border
+    assert not _same(a, Ellipse((1000.0, 700.0), (600.0, 560.0), 30.0), 77 / 85)  # 10 px off: maybe the other
+    assert not _same(a, Ellipse((1010.0, 700.0), (600.0, 540.0), 30.0), 77 / 85)
+
+
 def test_policy_finds_the_core_with_an_accurate_pose(scene):
     truth, image = scene
     hint = truth.rotation[:, 2] + np.array([0.02, -0.01, 0.0])
