@@ -128,21 +128,14 @@ def fit_geometric(pts: np.ndarray, start: Ellipse, iterations: int = 20, tol: fl
     cost = float((r ** 2).sum())
     lam = 1e-4
     for _ in range(iterations):
-        cx, cy, a, b, th = p
-        c, s = np.cos(th), np.sin(th)
-        cp, sp = np.cos(phi), np.sin(phi)
-        ex, ey = a * cp, b * sp
-        g = np.column_stack([-c * a * sp - s * b * cp, -s * a * sp + c * b * cp])  # d model / d phi
-        Jp = np.empty((len(pts), 2, 5))  # d model / d (cx, cy, a, b, th)
-        one, zero = np.ones_like(cp), np.zeros_like(cp)
-        Jp[:, 0, :] = np.column_stack([one, zero, c * cp, -s * sp, -s * ex - c * ey])
-        Jp[:, 1, :] = np.column_stack([zero, one, s * cp, c * sp, c * ex - s * ey])
-        gJ = np.einsum("ni,nij->nj", g, Jp)
-        gr = (g * r).sum(axis=1)
-        H0 = np.einsum("nij,nik->jk", Jp, Jp)
-        b0 = np.einsum("nij,ni->j", Jp, r)
+        gx, gy, Jx, Jy = _jacobians(p, phi)
+        gJ = gx[:, None] * Jx + gy[:, None] * Jy
+        gr = gx * r[:, 0] + gy * r[:, 1]
+        H0 = Jx.T @ Jx + Jy.T @ Jy
+        b0 = Jx.T @ r[:, 0] + Jy.T @ r[:, 1]
+        g2 = gx * gx + gy * gy
         for _ in range(8):
-            gg = (g ** 2).sum(axis=1) * (1 + lam)
+            gg = g2 * (1 + lam)
             H = H0 - (gJ.T / gg) @ gJ  # Schur complement of the diagonal phi block
             H[np.diag_indices(5)] *= 1 + lam
             try:
@@ -170,6 +163,19 @@ def fit_geometric(pts: np.ndarray, start: Ellipse, iterations: int = 20, tol: fl
     if b > a:
         a, b, th = b, a, th + np.pi / 2
     return Ellipse((float(cx), float(cy)), (float(2 * a), float(2 * b)), float(np.rad2deg(th) % 180.0)), rms
+
+
+def _jacobians(p: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Derivatives of the model points (:func:`_model`) at ``phi`` (N,): by each point's ``phi``,
+    x and y (N,) each, and by ``p = (cx, cy, a, b, theta)``, x and y rows (N, 5) each."""
+    _, _, a, b, th = p
+    c, s = np.cos(th), np.sin(th)
+    cp, sp = np.cos(phi), np.sin(phi)
+    ex, ey = a * cp, b * sp
+    Jx, Jy = np.empty((len(phi), 5)), np.empty((len(phi), 5))
+    Jx[:, 0], Jx[:, 1], Jx[:, 2], Jx[:, 3], Jx[:, 4] = 1.0, 0.0, c * cp, -s * sp, -s * ex - c * ey
+    Jy[:, 0], Jy[:, 1], Jy[:, 2], Jy[:, 3], Jy[:, 4] = 0.0, 1.0, s * cp, c * sp, c * ex - s * ey
+    return -c * a * sp - s * b * cp, -s * a * sp + c * b * cp, Jx, Jy
 
 
 def _model(p: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -207,17 +213,10 @@ def geometric_covariance(pts: np.ndarray, e: Ellipse) -> np.ndarray | None:
     phi = _closest_phi(p, np.arctan2((-s * d[:, 0] + c * d[:, 1]) / p[3], (c * d[:, 0] + s * d[:, 1]) / p[2]),
                        pts, steps=6)
     r = _model(p, phi) - pts
-    cx, cy, a, b, th = p
-    cp, sp = np.cos(phi), np.sin(phi)
-    ex, ey = a * cp, b * sp
-    g = np.column_stack([-c * a * sp - s * b * cp, -s * a * sp + c * b * cp])
-    one, zero = np.ones_like(cp), np.zeros_like(cp)
-    Jp = np.empty((len(pts), 2, 5))
-    Jp[:, 0, :] = np.column_stack([one, zero, c * cp, -s * sp, -s * ex - c * ey])
-    Jp[:, 1, :] = np.column_stack([zero, one, s * cp, c * sp, c * ex - s * ey])
-    gJ = np.einsum("ni,nij->nj", g, Jp)
-    gg = np.maximum((g ** 2).sum(axis=1), 1e-12)
-    H = np.einsum("nij,nik->jk", Jp, Jp) - (gJ.T / gg) @ gJ
+    gx, gy, Jx, Jy = _jacobians(p, phi)
+    gJ = gx[:, None] * Jx + gy[:, None] * Jy
+    gg = np.maximum(gx * gx + gy * gy, 1e-12)
+    H = Jx.T @ Jx + Jy.T @ Jy - (gJ.T / gg) @ gJ
     dof = max(len(pts) - 5, 1)
     sigma2 = float((r ** 2).sum()) / dof
     try:
