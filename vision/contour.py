@@ -15,8 +15,9 @@ the smallest hole, which cuts strips narrower than the disc and leaves the hole 
 contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, and
 the fits of its arcs between corners, single or in pairs (:func:`arc_fits`: a wide occluder stays
 merged with the hole, but its edges meet the hole's in corners, and it may leave an arc of the hole
-on either side of it). The opening rounds those corners off, so the arcs of the unopened image's
-contours are fitted too (a shelf's shadow across the top of the core merges it with the background).
+on either side of it). The opening rounds those corners off, so the single arcs of the unopened
+image's contours are fitted too (a shelf's shadow across the top of the core merges it with the
+background).
 """
 
 from __future__ import annotations
@@ -65,8 +66,9 @@ def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
-    """Conics of the ellipses on single arcs, or pairs of arcs, of an ordered contour ``pts`` (N, 2) px.
+def arc_fits(pts: np.ndarray, pairs: bool = True) -> list[np.ndarray]:
+    """Conics of the ellipses on single arcs, or (with ``pairs``) pairs of arcs, of an ordered contour
+    ``pts`` (N, 2) px.
 
     The contour is cut at its corners (turns sharper than :data:`CORNER_RAD` over
     :data:`CORNER_STEP` px: where an occluder's edge meets the hole's) and at gaps (points left out
@@ -97,7 +99,7 @@ def arc_fits(pts: np.ndarray) -> list[np.ndarray]:
     if len(run) >= MIN_TRIM_POINTS:
         arcs.append(np.array(run))
     # single arcs and pairs of arcs (the hole's on both sides of an occluder), the most points first
-    pieces = [a for a in arcs] + [np.concatenate([a, b]) for i, a in enumerate(arcs) for b in arcs[i + 1:]]
+    pieces = list(arcs) + ([np.concatenate([a, b]) for i, a in enumerate(arcs) for b in arcs[i + 1:]] if pairs else [])
     out = []
     for arc in sorted(pieces, key=len, reverse=True):
         coeffs = fit_direct(pts[arc])
@@ -166,7 +168,7 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
         if len(pts) < MIN_TRIM_POINTS:
             continue
         trimmed = trimmed_fit(pts) if trim else None
-        for coeffs in ([trimmed] if trimmed is not None else []) + arc_fits(pts):
+        for coeffs in ([trimmed] if trimmed is not None else []) + arc_fits(pts, pairs=trim):
             e = ellipse_from_conic(coeffs)
             if e is None or not lo <= np.pi * e.axes_px[0] * e.axes_px[1] / 4.0 <= hi:
                 continue
