@@ -33,6 +33,7 @@ BIN_PX = 1.0
 COARSE_SHARE = 4           # the coarse vote uses one voter in this many ...
 FINE_PAIRS = 40            # ... and at least this many of its best pairs (or 5 %) are voted again by all
 MAX_ELLIPSES = 2
+BLOCK = 32768              # pairs, or pair-voter votes, computed at once (cache-sized temporaries)
 
 
 def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -63,18 +64,26 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     lo = np.searchsorted(wrapped, t[s] - PAIR_TANGENT, side="left")
     hi = np.searchsorted(wrapped, t[s] + PAIR_TANGENT, side="right")
     counts = hi - lo
-    bi = np.repeat(np.arange(len(s)), counts)
-    pj = np.tile(order, 3)[np.repeat(lo, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)]
+    ring = np.tile(order, 3)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()  # contiguous: gathers from 1-D arrays are the cheap ones
-    dx, dy = x[pj] - x[s[bi]], y[pj] - y[s[bi]]
-    dist2 = dx * dx + dy * dy
-    ok = np.flatnonzero((dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2))
-    bi, pj, dx, dy = bi[ok], pj[ok], dx[ok], dy[ok]
-    if bi.size == 0:
-        return bi, pj
-    axis = np.arctan2(dy, dx)
-    keep = _angle_diff(axis, tangent[s[bi]] + np.pi / 2) <= PAIR_TANGENT
-    bi, pj = bi[keep], pj[keep]
+    # seeds in blocks of about BLOCK partners (cache-sized temporaries), in order
+    runs = (np.cumsum(counts) - counts) // BLOCK
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(runs)) + 1, [len(s)]])
+    kept, near = [], 0
+    for a0, a1 in zip(bounds[:-1], bounds[1:]):
+        c = counts[a0:a1]
+        bi = np.repeat(np.arange(a0, a1), c)
+        pj = ring[np.repeat(lo[a0:a1], c) + np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)]
+        dx, dy = x[pj] - x[s[bi]], y[pj] - y[s[bi]]
+        dist2 = dx * dx + dy * dy
+        ok = np.flatnonzero((dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2))
+        bi, pj, dx, dy = bi[ok], pj[ok], dx[ok], dy[ok]
+        near += bi.size
+        keep = _angle_diff(np.arctan2(dy, dx), tangent[s[bi]] + np.pi / 2) <= PAIR_TANGENT
+        kept.append((bi[keep], pj[keep]))
+    if near == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    bi, pj = np.concatenate([b for b, _ in kept]), np.concatenate([p for _, p in kept])
     first = np.lexsort((pj, bi))  # seed by seed, partners by index: the order the sampling below sees
     bi, pj = bi[first], pj[first]
     # at most PARTNERS per seed, chosen at random
@@ -93,7 +102,17 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
           aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """Vote rate (share of the perimeter's points) and semi-minor axis, px, of the best peak of each
     candidate major axis (centre (P, 2), semi-major ``a`` (P,), angle ``th`` (P,)), by ``voters`` (V, 2)
-    at ``vdens`` points per px of edge."""
+    at ``vdens`` points per px of edge; in blocks of pairs of about :data:`BLOCK` pair-voter
+    entries (each pair's vote is its own)."""
+    step = max(1, BLOCK // len(voters))
+    blocks = [_vote_block(centre[i:i + step], a[i:i + step], th[i:i + step], voters, vdens, aspect_range)
+              for i in range(0, len(a), step)]
+    return np.concatenate([r for r, _ in blocks]), np.concatenate([b for _, b in blocks])
+
+
+def _vote_block(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray, vdens: float,
+                aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_vote` of one block of pairs."""
     c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
     qx = voters[None, :, 0] - centre[:, 0, None]
     qy = voters[None, :, 1] - centre[:, 1, None]

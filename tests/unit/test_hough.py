@@ -69,3 +69,16 @@ def test_angle_diff_is_the_remainder_modulo_pi(scale):
     b = np.concatenate([rng.uniform(0.0, np.pi, 20000), [0.0, np.pi, np.pi, np.pi]])
     d = np.abs(np.remainder(a - b, np.pi))
     assert np.array_equal(hough._angle_diff(a, b), np.minimum(d, np.pi - d))
+
+
+def test_vote_in_blocks_is_the_vote_of_all_pairs_at_once():
+    rng = np.random.default_rng(5)
+    t = rng.uniform(0.0, 2.0 * np.pi, 600)
+    voters = np.column_stack([200.0 + 90.0 * np.cos(t), 150.0 + 70.0 * np.sin(t)]) + rng.normal(0.0, 0.5, (600, 2))
+    centre = np.array([200.0, 150.0]) + rng.normal(0.0, 3.0, (300, 2))
+    a, th = rng.uniform(60.0, 120.0, 300), rng.uniform(0.0, np.pi, 300)
+    assert len(a) * len(voters) > 4 * hough.BLOCK  # several blocks
+    blocks = hough._vote(centre, a, th, voters, 0.8, (0.7, 1.0))
+    whole = hough._vote_block(centre, a, th, voters, 0.8, (0.7, 1.0))
+    assert np.array_equal(blocks[0], whole[0]) and np.array_equal(blocks[1], whole[1])
+    assert blocks[0].max() > 0.5  # the true ellipse's pairs do collect votes
