@@ -9,8 +9,10 @@ the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, 
 only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
 against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
 faint outer borders), the winding's look and, for faint outer borders, the tube's far end
-(:mod:`vision.far_end`). A faint border's candidate that does not settle under the refinement
-is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
+(:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
+edge points off the borders' arcs, and the outer border's own axis must agree with the two
+borders'. A faint border's candidate that does not settle under the refinement is refined as the
+faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
 the far end, not only not contradicted; one refused after its two borders' fit gets further
 passes, each from where the last fit puts the inner border, in a narrow window. Which of the two
 pose solutions is real is told by the axis hint and by the inside of the core's tube
@@ -38,8 +40,8 @@ from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
 from vision.far_end import far_end_reason
-from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, select_one, shape_reason,
-                           spread_reason)
+from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
+                           select_one, shape_reason, spread_reason)
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
 from vision.rbrown import rbrown_candidates
@@ -58,7 +60,7 @@ TUBE_MIN_CONTRAST = 6.0  # grey levels between the lit wall and the deep inside,
 AMBIGUOUS = "two pose solutions"  # reasons starting so: the view itself cannot tell them apart
 OTHER_CORE_M = 0.015     # a core seen this far from the accepted one is another core: doubt
 PARTNER_SUPPORT = 0.3   # the other border counts when this share of it refines
-OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (both_borders)
+OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (faint and strong)
 FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of the core's (the inner
                          # border taken for the outer one is 10 % off)
 FAINT_WINDOW = 0.4       # of the gap to the inner border: half-width of the faint outer border's search
@@ -71,6 +73,7 @@ OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the out
 MORE_PASSES = 4           # further passes of a faint candidate, each from the last two-border fit's inner border ...
 MORE_PASS_WINDOW_PX = 3.0  # ... refined within this of it
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
+MIN_ARC_POINTS_FIT = 40  # strong borders' points on arcs, for the fit without the scattered ones
 
 
 @dataclass(frozen=True)
@@ -247,6 +250,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if border == "inner":
         pose = CirclePose(pose.center * ratio, pose.normal)
     main, main_border = (ref_o, "outer") if ref_o is not None else (ref_i, "inner")
+    own_outer = pose if border == "outer" else None  # the outer border's own closed-form pose
+    strong_fit = None  # the strong borders' points and their fit
     if bisector:  # near-frontal: the closed-form bisector of the candidate's border
         spread = pose_spread(ref.ideal, ref.cov, camera.K, recipe.border_diameter(border) / 2.0, pose, True)
     elif recipe.both_borders:
@@ -257,6 +262,10 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         fit = fit_concentric(borders, camera.K, pose)
         if fit is None or fit.rms_px > recipe.max_residual_px:
             return None, "the borders do not fit one circle pose", None
+        if ref_o is not None and ref_i is not None and own_outer is None:
+            own_outer, _, own_bisector = _refined_pose(ref_o, camera, recipe, hint, image_f)
+            own_outer = None if own_bisector else own_outer
+        strong_fit = (borders, fit)
         pose, spread = fit.pose, fit.spread
     outer_eq = main.image if main_border == "outer" else _scaled_axes(main.image, 1.0 / ratio)
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
@@ -264,6 +273,11 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         return None, why, faint_fit
     if seen is not None:
         seen.append(pose.center)
+    if strong_fit is not None:
+        outer_axis = None if ref_i is None or own_outer is None else own_outer.normal
+        why = _strong_fit_reason(*strong_fit, camera.K, outer_axis)
+        if why:
+            return None, why, None
     why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness)
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
         why = annulus_reason(image_f, camera, pose, outer_r, ratio,
@@ -280,6 +294,33 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)
     return Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread), "", faint_fit
+
+
+def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, K: np.ndarray,
+                       outer_axis: np.ndarray | None) -> str | None:
+    """Why the fit of strong borders (paper, tags) is doubtful although it holds its points, or None.
+
+    ``borders`` are the fit's (ideal px points, radius m), ``outer_axis`` (3,) the outer border's own
+    closed-form axis when both borders were fitted (else None). Left out, the points off the
+    borders' arcs must not move the axis by more than the fit's spread allows
+    (:func:`vision.gating.scatter_reason`), and the outer border's own axis must agree with the two
+    borders' within :data:`OUTER_AGREEMENT_RAD` (a biased arc of the inner border tilts the fit).
+    """
+    c = K @ fit.pose.center
+    arcs = [(pts[on_arcs(pts, c[:2] / c[2])], r) for pts, r in borders]
+    arcs = [(pts, r) for pts, r in arcs if len(pts)]
+    moved, kept = 0.0, sum(len(p) for p, _ in arcs)
+    if kept < sum(len(p) for p, _ in borders):
+        alone = fit_concentric(arcs, K, fit.pose) if kept >= MIN_ARC_POINTS_FIT else None
+        moved = None if alone is None else float(np.arccos(np.clip(alone.pose.normal @ fit.pose.normal, -1, 1)))
+    why = scatter_reason(moved, fit.spread)
+    if why or outer_axis is None:
+        return why
+    ang = float(np.arccos(np.clip(outer_axis @ fit.pose.normal, -1.0, 1.0)))
+    if ang > OUTER_AGREEMENT_RAD:
+        return (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
+                f"(limit {np.rad2deg(OUTER_AGREEMENT_RAD):.1f} deg)")
+    return None
 
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,

@@ -2,10 +2,10 @@
 
 After the reactor paper's checks: each candidate must lie inside the recipe (major axis of the
 outer border, aspect ratio, rotation), fit its edge points well (RMS residual, support round the
-perimeter), give a pose that the fit's uncertainty moves by little, and have its axis within a
-few degrees of the hint; of the candidates that pass,
-exactly one core may remain (duplicates of the same core, found from both borders or by several
-fragments, count once). Each check gives a reason when it fails.
+perimeter), give a pose that the fit's uncertainty moves by little and that does not rest on
+scattered edge points off the border's arcs, and have its axis within a few degrees of the hint;
+of the candidates that pass, exactly one core may remain (duplicates of the same core, found from
+both borders or by several fragments, count once). Each check gives a reason when it fails.
 """
 
 from __future__ import annotations
@@ -71,6 +71,37 @@ def fit_reason(residual_px: float, support: float, recipe: Recipe) -> str | None
         return f"fit residual {residual_px:.2f} px above {recipe.max_residual_px:.2f} px"
     if support < recipe.min_support:
         return f"edge support {support:.0%} below {recipe.min_support:.0%}"
+    return None
+
+
+ARC_BINS = 36                # angular bins of a border's edge points round the core's centre (10 deg: 10 normals)
+MIN_ARC_POINTS = 4           # a bin with fewer points holds scattered ones, not an arc of the border
+MAX_SCATTER_MOVE = 10.0      # how many times its spread the axis may move when the scattered points are left out
+
+
+def on_arcs(points: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Which edge points ``points`` (N, 2) px lie on arcs: in an angular bin round ``centre`` (2,) px
+    (:data:`ARC_BINS` of them) holding at least :data:`MIN_ARC_POINTS` points. Returns (N,) bool."""
+    d = points - centre
+    bins = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) * (ARC_BINS / (2.0 * np.pi))).astype(int) % ARC_BINS
+    return np.bincount(bins, minlength=ARC_BINS)[bins] >= MIN_ARC_POINTS
+
+
+def scatter_reason(moved: float | None, spread) -> str | None:
+    """Why a pose rests on scattered edge points, or None.
+
+    ``moved`` is how far (rad) the axis moves when the fit leaves out the points off the borders'
+    arcs (:func:`on_arcs`; None: no fit holds the arcs alone), ``spread`` the full fit's
+    :class:`vision.circle_pose.PoseSpread`. The spread assumes every point is on the border; when
+    the border shows on a short arc only (an occluder across the rest), a few stray points far
+    round the ellipse (an occluder's edge, the other border) pin the fit and make its spread small.
+    Left out, they move the axis by far more than the spread (more than :data:`MAX_SCATTER_MOVE` of it).
+    """
+    if moved is None:
+        return "the pose rests on scattered edge points (no fit holds the border's arcs alone)"
+    if spread is not None and moved > MAX_SCATTER_MOVE * spread.axis:
+        return (f"the pose rests on scattered edge points (the axis moves {np.rad2deg(moved):.2f} deg without "
+                f"them, {moved / max(spread.axis, 1e-12):.0f} times its spread)")
     return None
 
 

@@ -6,10 +6,11 @@ import numpy as np
 import pinocchio as pin
 
 from motion.pose import frame_with_z
-from vision.circle_pose import PoseSpread
+from vision.circle_pose import CirclePose, PoseSpread, fit_concentric, plane_basis
+from vision.detect import _strong_fit_reason
 from vision.ellipse import Ellipse
-from vision.gating import (Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason, select_one,
-                           shape_reason, spread_reason)
+from vision.gating import (Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason, on_arcs,
+                           scatter_reason, select_one, shape_reason, spread_reason)
 from vision.recipes import builtin_recipe
 
 PAPER = builtin_recipe("paper")
@@ -84,3 +85,47 @@ def test_a_border_taken_for_the_other_is_a_different_core():
                            pin.SE3(outer.reel2cam.rotation, outer.reel2cam.translation / (77 / 85)), 0.3, 0.9)
     best, why = select_one([outer, inner_taken])
     assert best is None and "different cores" in why
+
+
+def test_points_on_arcs_and_scattered_ones():
+    t = np.deg2rad(np.r_[np.arange(0.0, 120.0, 1.0), [200.0, 260.0, 300.0]])  # an arc and three strays
+    pts = np.column_stack([500 + 300 * np.cos(t), 400 + 250 * np.sin(t)])
+    arcs = on_arcs(pts, np.array([500.0, 400.0]))
+    assert arcs[:120].all() and not arcs[120:].any()
+
+
+def test_a_pose_that_moves_far_past_its_spread_without_the_scattered_points_is_refused():
+    spread = PoseSpread(np.deg2rad(0.05), 1e-4, 1e-4)
+    assert scatter_reason(0.0, spread) is None
+    assert scatter_reason(np.deg2rad(0.4), spread) is None  # 8 times the spread
+    assert "scattered" in scatter_reason(np.deg2rad(0.6), spread)  # 12 times
+    assert "scattered" in scatter_reason(None, spread)
+
+
+def _circle_px(pose, radius, t):
+    x, y = plane_basis(pose.normal)
+    P = pose.center + radius * (np.outer(np.cos(t), x) + np.outer(np.sin(t), y))
+    uv = P @ K_TEST.T
+    return uv[:, :2] / uv[:, 2:]
+
+
+K_TEST = np.array([[3486.0, 0.0, 1032.0], [0.0, 3486.0, 772.0], [0.0, 0.0, 1.0]])
+
+
+def test_a_fit_pinned_by_stray_points_or_tilted_off_the_outer_border_is_doubted():
+    rng = np.random.default_rng(5)
+    truth = CirclePose(np.array([0.01, -0.02, 0.5]), np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0]))
+    tilted = CirclePose(truth.center, np.array([0.25, 0.1, 1.0]) / np.linalg.norm([0.25, 0.1, 1.0]))  # 2.7 deg off
+    r = 0.0425
+    arc = _circle_px(truth, r, np.deg2rad(np.arange(-60.0, 60.0, 1.0))) + rng.normal(0, 0.15, (120, 2))
+    full = _circle_px(truth, r, np.deg2rad(np.arange(0.0, 360.0, 1.0))) + rng.normal(0, 0.15, (360, 2))
+    # a 120 deg arc and a few isolated points 4 % outside the border far round it (another edge): they pin the
+    # fit 3 deg off with a spread of 0.16 deg, and it moves 18 times that without them
+    strays = _circle_px(truth, r * 1.04, np.deg2rad(np.arange(150.0, 210.0, 10.0)))
+    for pts, doubted in ((full, False), (np.vstack([arc, strays]), True)):
+        fit = fit_concentric([(pts, r)], K_TEST, truth)
+        why = _strong_fit_reason([(pts, r)], fit, K_TEST, None)
+        assert (why is not None and "scattered" in why) == doubted, why
+    fit = fit_concentric([(full, r)], K_TEST, truth)
+    assert _strong_fit_reason([(full, r)], fit, K_TEST, truth.normal) is None
+    assert "outer border's own axis" in _strong_fit_reason([(full, r)], fit, K_TEST, tilted.normal)
