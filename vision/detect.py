@@ -12,12 +12,12 @@ faint outer borders), the winding's look and, for faint outer borders, the tube'
 (:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
 edge points off the borders' arcs, and the outer border's own axis must agree with the two
 borders'. A faint border's candidate that does not settle under the refinement is refined as the
-faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by
-the far end, not only not contradicted; one refused after its two borders' fit gets further
-passes, each from where the last fit puts the inner border, in a narrow window. Which of the two
-pose solutions is real is told by the axis hint and by the inside of the core's tube
-(:mod:`vision.tube`), which must not contradict each other. The first method that leaves exactly
-one core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason.
+faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not
+only not contradicted; one refused after its two borders' fit gets further passes, each from where
+the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
+is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
+contradict each other. The first method that leaves exactly one core, with no other core seen,
+wins. Any doubt gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
