@@ -347,7 +347,8 @@ def solve_hand_eye(names: list[str], flange2base: list[pin.SE3], target2cam: lis
     F = [flange2base[i] for i in keep]
     T = [target2cam[i] for i in keep]
     check_motion_set(F)
-    scale = board_scale(F, T)
+    if rejected:  # the scale of the views kept
+        scale = board_scale(F, T)
     if scale is not None:
         doubts.append(scale_message(scale, square))
     X = _calibrate(F, T, method)

@@ -123,15 +123,20 @@ class Kinematics:
         """``tcp2base`` at joints ``q`` (6,) rad."""
         return self.frame2base(q, "tcp")
 
-    def joint_origins(self, q: np.ndarray) -> np.ndarray:
-        """Origins of the six joint frames in the base frame at joints ``q`` (6,) rad, shape (6, 3), m.
+    def origins(self, q: np.ndarray) -> np.ndarray:
+        """Origins in the base frame at joints ``q`` (6,) rad of the six joint frames, then the flange
+        and the TCP, from one forward kinematics; shape (8, 3), m.
 
-        Each lies on its joint's axis (DH frames): index 2 is the elbow, 4 the wrist's second joint.
+        Each joint frame's origin lies on its joint's axis (DH frames): row 2 is the elbow, 4 the
+        wrist's second joint.
         """
         qv = self._joints(q)
         with self._lock:
             pin.forwardKinematics(self.model, self.data, qv)
-            return np.array([self.data.oMi[i].translation for i in range(1, 7)])
+            joints = [self.data.oMi[i].translation for i in range(1, 7)]
+            frames = [pin.updateFramePlacement(self.model, self.data, self._frame_ids[f]).translation
+                      for f in ("flange", "tcp")]
+            return np.array(joints + frames)
 
     def within_limits(self, q: np.ndarray) -> bool:
         """Whether every joint of ``q`` (6,) rad lies within the limits."""

@@ -14,7 +14,7 @@ import numpy as np
 
 from motion.kinematics import Kinematics
 
-ELBOW, WRIST = 2, 4  # joint frames (0-based) whose origins are checked: on the elbow and wrist-2 axes
+CHECKED = (("elbow", 2), ("wrist", 4), ("flange", 6), ("TCP", 7))  # rows of Kinematics.origins checked
 
 
 @dataclass(frozen=True)
@@ -44,11 +44,9 @@ class Workspace:
         """Why the sampled path ``joints`` (n, 6) rad leaves the box, or None when it stays inside."""
         joints = np.atleast_2d(np.asarray(joints, dtype=float))
         for k, q in enumerate(joints):
-            origins = kinematics.joint_origins(q)
-            points = (("elbow", origins[ELBOW]), ("wrist", origins[WRIST]),
-                      ("flange", kinematics.flange2base(q).translation), ("TCP", kinematics.tcp2base(q).translation))
-            for name, p in points:
-                why = self.outside(p)
+            origins = kinematics.origins(q)
+            for name, row in CHECKED:
+                why = self.outside(origins[row])
                 if why is not None:
                     where = f" at {100.0 * k / (len(joints) - 1):.0f}% of the move" if len(joints) > 1 else ""
                     return f"the {name} would leave the cell's workspace ({why}){where}"

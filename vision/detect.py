@@ -267,7 +267,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
             own_outer = None if own_bisector else own_outer
         strong_fit = (borders, fit)
         pose, spread = fit.pose, fit.spread
-    outer_eq = main.image if main_border == "outer" else _scaled_axes(main.image, 1.0 / ratio)
+    outer_eq = main.image if main_border == "outer" else main.image.axes_scaled(1.0 / ratio)
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
     if why:
         return None, why, faint_fit
@@ -316,11 +316,7 @@ def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricF
     why = scatter_reason(moved, fit.spread)
     if why or outer_axis is None:
         return why
-    ang = float(np.arccos(np.clip(outer_axis @ fit.pose.normal, -1.0, 1.0)))
-    if ang > OUTER_AGREEMENT_RAD:
-        return (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
-                f"(limit {np.rad2deg(OUTER_AGREEMENT_RAD):.1f} deg)")
-    return None
+    return _agreement_reason("outer", outer_axis, fit.pose.normal, OUTER_AGREEMENT_RAD)
 
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,
@@ -366,19 +362,19 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     own, why = own_pose(ref_o, "outer")
     if own is None:
         return fit, f"outer border: {why}"
-    ang = float(np.arccos(np.clip(own.normal @ fit.pose.normal, -1.0, 1.0)))
-    if ang > OUTER_AGREEMENT_RAD:
-        return fit, (f"the outer border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
-                      f"(limit {np.rad2deg(OUTER_AGREEMENT_RAD):.1f} deg)")
-    ang = float(np.arccos(np.clip(start.normal @ fit.pose.normal, -1.0, 1.0)))
-    if ang > INNER_AGREEMENT_RAD:
-        return fit, (f"the inner border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
-                      f"(limit {np.rad2deg(INNER_AGREEMENT_RAD):.1f} deg)")
-    return fit, ""
+    why = (_agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
+           or _agreement_reason("inner", start.normal, fit.pose.normal, INNER_AGREEMENT_RAD))
+    return fit, why or ""
 
 
-def _scaled_axes(e: Ellipse, factor: float) -> Ellipse:
-    return Ellipse(e.center_px, (e.axes_px[0] * factor, e.axes_px[1] * factor), e.angle_deg)
+def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, limit: float) -> str | None:
+    """Why a border's own closed-form axis (3,) is more than ``limit`` rad off the two borders' fit's
+    axis (3,), or None."""
+    ang = float(np.arccos(np.clip(own_axis @ fit_axis, -1.0, 1.0)))
+    if ang > limit:
+        return (f"the {border} border's own axis is {np.rad2deg(ang):.1f} deg off the two borders' "
+                f"(limit {np.rad2deg(limit):.1f} deg)")
+    return None
 
 
 def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hint: np.ndarray | None = None

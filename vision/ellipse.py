@@ -41,6 +41,11 @@ class Ellipse:
         return Ellipse((float(c[0]), float(c[1])), (self.axes_px[0] * factor, self.axes_px[1] * factor),
                        self.angle_deg)
 
+    def axes_scaled(self, factor: float) -> "Ellipse":
+        """The ellipse of the same centre and angle with both axes times ``factor`` (the concentric
+        border's, for the radius ratio)."""
+        return Ellipse(self.center_px, (self.axes_px[0] * factor, self.axes_px[1] * factor), self.angle_deg)
+
     def points(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` points on the ellipse and their unit outward normals, each shape (n, 2), px."""
         t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)

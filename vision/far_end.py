@@ -12,15 +12,15 @@ wall close to the curve.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, plane_basis
+from vision.refine import normal_profiles
 
 POINTS = 240
 HALF_WIDTH_PX = 30.0
-STEP_PX = 0.5
+BLUR_PX = 1.5         # the profiles' smoothing along the normal
 MIN_VISIBLE = 20      # far-rim points in view, for the check to tell
 
 
@@ -65,18 +65,9 @@ def far_rim_offsets(image: np.ndarray, camera: CameraModel, poses: list[CirclePo
     if not vis.any():
         return result
     owner = np.nonzero(vis)[0]
-    base, normal = rim_px[vis].astype(np.float32), out[vis].astype(np.float32)
-    offsets = np.arange(-HALF_WIDTH_PX, HALF_WIDTH_PX + 1e-9, STEP_PX)
-    off32 = offsets.astype(np.float32)
-    mx = base[:, 0, None] + normal[:, 0, None] * off32[None, :]
-    my = base[:, 1, None] + normal[:, 1, None] * off32[None, :]
-    prof = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
-    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=1.5 / STEP_PX, sigmaY=1e-3)
-    d = np.empty_like(prof)  # np.gradient's central differences, one-sided at the ends
-    d[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2.0 * STEP_PX)
-    d[:, 0], d[:, -1] = (prof[:, 1] - prof[:, 0]) / STEP_PX, (prof[:, -1] - prof[:, -2]) / STEP_PX
+    _, _, offsets, d = normal_profiles(image, rim_px[vis], out[vis], HALF_WIDTH_PX, BLUR_PX)
     k = np.argmax(d, axis=1)
-    step, strength = offsets[k], d[np.arange(len(d)), k].astype(np.float64)
+    step, strength = offsets[k], d[np.arange(len(d)), k]
     for i in np.unique(owner):
         sel = owner == i
         result[i] = (step[sel], strength[sel])
@@ -97,10 +88,7 @@ def near_shares(image: np.ndarray, camera: CameraModel, poses: list[CirclePose],
 def tilted_normals(normal: np.ndarray, angles: np.ndarray, azimuths: np.ndarray) -> np.ndarray:
     """Unit ``normal`` (3,) tilted by each of ``angles`` (P,) rad towards ``azimuths`` (P,) rad (in the
     plane normal to it); (P, 3)."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(normal, a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
+    e1, e2 = plane_basis(normal)
     angles, azimuths = np.asarray(angles, dtype=float)[:, None], np.asarray(azimuths, dtype=float)[:, None]
     m = np.cos(angles) * normal + np.sin(angles) * (np.cos(azimuths) * e1 + np.sin(azimuths) * e2)
     return m / np.linalg.norm(m, axis=1, keepdims=True)

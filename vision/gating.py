@@ -59,10 +59,7 @@ def border_shape_reason(candidate: Ellipse, recipe: Recipe) -> str | None:
     as_outer = shape_reason(candidate, recipe)
     if as_outer is None:
         return None
-    ratio = recipe.radius_ratio
-    as_inner = Ellipse(candidate.center_px, (candidate.axes_px[0] / ratio, candidate.axes_px[1] / ratio),
-                       candidate.angle_deg)
-    return as_outer if shape_reason(as_inner, recipe) else None
+    return as_outer if shape_reason(candidate.axes_scaled(1.0 / recipe.radius_ratio), recipe) else None
 
 
 def fit_reason(residual_px: float, support: float, recipe: Recipe) -> str | None:

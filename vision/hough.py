@@ -17,7 +17,7 @@ import numpy as np
 
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, perimeter
-from vision.rbrown import fits_recipe
+from vision.gating import border_shape_reason
 from vision.recipes import Recipe
 
 MAX_POINTS = 2500          # edge points kept for pairing (random subsample), working-copy px
@@ -207,7 +207,7 @@ def hough_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
             break
         e, _, inl = found
         full = e.scaled(1.0 / f)
-        if fits_recipe(full, recipe):
+        if border_shape_reason(full, recipe) is None:
             out.append(full)
         pts, tan = pts[~inl], tan[~inl]
     return out

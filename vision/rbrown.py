@@ -17,7 +17,7 @@ import numpy as np
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_bookstein, fit_geometric, fit_trace, goodness
-from vision.gating import shape_reason
+from vision.gating import border_shape_reason
 from vision.recipes import Recipe
 
 MAX_GOODNESS_PX = 0.8      # mean fragment-to-fit distance, px of the working copy
@@ -25,13 +25,6 @@ OUTLIER_CENTRE = 0.25      # of the median major axis
 OUTLIER_ASPECT = 0.08
 MAX_FRAGMENTS = 60         # the longest ones
 DUPLICATE = 0.02           # relative difference of centre and axes below which two candidates merge
-
-
-def fits_recipe(e_full: Ellipse, recipe: Recipe) -> bool:
-    """Whether a full-resolution ellipse is inside the recipe as the outer or as the inner border."""
-    r = recipe.radius_ratio
-    as_inner = Ellipse(e_full.center_px, (e_full.axes_px[0] / r, e_full.axes_px[1] / r), e_full.angle_deg)
-    return shape_reason(e_full, recipe) is None or shape_reason(as_inner, recipe) is None
 
 
 def fragment_fits(frag: np.ndarray, plausible=lambda e: True) -> list[tuple[Ellipse, float]]:
@@ -86,11 +79,11 @@ def rbrown_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
                     max_major_axis_px=1.4 * recipe.max_major_axis_px, min_aspect_ratio=0.8 * recipe.min_aspect_ratio)
     cands = []
     for frag in work.edges(recipe).fragments[:MAX_FRAGMENTS]:
-        for e, g in fragment_fits(frag, lambda e: fits_recipe(e.scaled(1.0 / f), loose)):
+        for e, g in fragment_fits(frag, lambda e: border_shape_reason(e.scaled(1.0 / f), loose) is None):
             if g > MAX_GOODNESS_PX:
                 continue
             full = e.scaled(1.0 / f)
-            if fits_recipe(full, recipe):
+            if border_shape_reason(full, recipe) is None:
                 cands.append((full, g))
     cands = merge_duplicates(remove_outliers(cands))
     cands.sort(key=lambda c: c[0].axes_px[0], reverse=recipe.prefer == "larger")

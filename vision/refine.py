@@ -62,15 +62,25 @@ class Refined:
 
 def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int = NORMALS
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Derivative profiles along the normals of ``ellipse``.
+    """Derivative profiles along ``n`` normals of ``ellipse`` (:func:`normal_profiles`, smoothed 1 px)."""
+    base, normal = ellipse.points(n)
+    return normal_profiles(image, base, normal, half_width, 1.0)
+
+
+def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, half_width: float,
+                    sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Derivative profiles along the unit ``normal`` (K, 2) through the points ``base`` (K, 2) px.
+
+    Each profile is sampled every :data:`STEP_PX` within ``half_width`` px of its point (bilinear)
+    and smoothed along the normal by ``sigma_px`` before it is differentiated: noise, not the edge,
+    is what goes.
 
     Returns
     -------
-    base (K, 2), normal (K, 2), offsets (M,), derivative (K, M)
-        Points and unit outward normals of the K normals lying inside the image, the sample offsets
-        along the normal, px, and the intensity derivative along the normal, grey levels per px.
+    base (K', 2), normal (K', 2), offsets (M,), derivative (K', M)
+        The points and normals whose whole profile lies inside the image, the sample offsets along
+        the normal, px, and the intensity derivative along it, grey levels per px.
     """
-    base, normal = ellipse.points(n)
     h, w = image.shape
     offsets = np.arange(-half_width, half_width + 1e-9, STEP_PX)
     ok = np.ones(len(base), dtype=bool)
@@ -84,8 +94,7 @@ def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int
     mx = (base[:, 0, None] + normal[:, 0, None] * offsets).astype(np.float32)
     my = (base[:, 1, None] + normal[:, 1, None] * offsets).astype(np.float32)
     prof = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
-    # smooth along the normal (sigma 1 px) before differentiating: noise, not the edge, is what goes
-    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=1.0 / STEP_PX, sigmaY=1e-3).astype(np.float64)
+    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3).astype(np.float64)
     deriv = np.gradient(prof, STEP_PX, axis=1)
     return base, normal, offsets, deriv
 

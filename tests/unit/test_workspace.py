@@ -7,7 +7,7 @@ import pytest
 from cell.config import MotionConfig
 from motion.joint_path import joint_move_samples
 from motion.kinematics import Kinematics
-from motion.workspace import ELBOW, WRIST, Workspace
+from motion.workspace import Workspace
 from pydantic import ValidationError
 
 KIN = Kinematics.nominal("UR5e", tcp2flange=pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.2])))
@@ -27,8 +27,8 @@ def test_a_box_upside_down_is_refused():
 
 
 def _checked_points(q):
-    origins = KIN.joint_origins(q)
-    return {"elbow": origins[ELBOW], "wrist": origins[WRIST], "flange": KIN.flange2base(q).translation,
+    origins = KIN.origins(q)
+    return {"elbow": origins[2], "wrist": origins[4], "flange": KIN.flange2base(q).translation,
             "TCP": KIN.tcp2base(q).translation}
 
 
@@ -44,7 +44,7 @@ def test_the_lowest_point_is_the_one_named_under_a_floor_just_above_it(seed):
 
 
 def test_joint_origins_are_the_dh_chain():
-    origins = KIN.joint_origins(np.zeros(6))
+    origins = KIN.origins(np.zeros(6))
     np.testing.assert_allclose(origins[0], [0.0, 0.0, 0.0], atol=1e-12)  # joint 1 at the base
     np.testing.assert_allclose(origins[1], [0.0, 0.0, KIN.dh.d[0]], atol=1e-12)  # shoulder lift at d1
     np.testing.assert_allclose(origins[2][[0, 2]], [KIN.dh.a[1], KIN.dh.d[0]], atol=1e-12)  # elbow a2 out
