@@ -1,7 +1,10 @@
 """Reel core detection: the selection policy from an image to the core's pose in the camera frame.
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
-envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy. Every
+envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy; when the
+Hough's pairs give no candidate, a centre vote for borders shaped by the axis hint does
+(:mod:`vision.hint_hough`: borders shown on half their perimeter), and a faint border's pose from
+such a candidate must be confirmed by the tube's far end. Every
 candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
 border (outer or inner) identified by its concentric partner, the other border refined too, the
 circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
@@ -42,6 +45,7 @@ from vision.faint import refine_faint
 from vision.far_end import far_end_reason
 from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
                            select_one, shape_reason, spread_reason)
+from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
 from vision.rbrown import rbrown_candidates
@@ -154,7 +158,7 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
 
 
 def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel,
-                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None
+                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None, shaped: bool = False
                        ) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
@@ -177,28 +181,34 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     the lit tube wall's edge beside the inner border and take it for the border, and each fit
     (which uses only the border's part clear of the wall) starts the next one closer. Each pass
     must pass every check itself; when none does, the first pass's reason stands.
+
+    A ``shaped`` candidate (its shape from the axis hint, not from the image:
+    :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
+    refinement settles: a faint border's pose from it must be confirmed by the far end.
     """
-    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen)
+    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, confirm=shaped)
     for _ in range(MORE_PASSES if recipe.both_borders else 0):
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
         start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
         if start is None:
             break
-        again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX)
+        again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
+                                          shaped)
         if again is not None:
             return again, why_again
     return accepted, why
 
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
-              hint: np.ndarray | None, seen: list | None, window_px: float | None = None
+              hint: np.ndarray | None, seen: list | None, window_px: float | None = None, confirm: bool = False
               ) -> tuple[Accepted | None, str, ConcentricFit | None]:
     """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
     borders' two-border fit when one was made (also when a later check refuses).
 
     ``window_px`` is the candidate's refinement window (half-width, px); None: from the annulus's
-    width.
+    width. ``confirm``: a faint border's pose must be confirmed by the far end (as an unsettled
+    candidate's).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -286,7 +296,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                                 recipe.winding_ratio_max)
     if not why and recipe.both_borders:  # the faint border's pose, checked through the tube's length
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
-                             UNSETTLED_FAR_END_SHARE if unsettled else None)
+                             UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
     if why:
         return None, why, faint_fit
     why = spread_reason(spread, recipe)
@@ -412,13 +422,16 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     for method in recipe.methods:
         candidates = METHODS[method](work, recipe)[:MAX_CANDIDATES]
+        shaped = not candidates and method == "hough" and hint is not None
+        if shaped:  # the Hough's fallback: borders shaped by the hint, found by their centre
+            candidates = hinted_candidates(work, recipe, camera, hint)[:MAX_CANDIDATES]
         if not candidates:
             reasons.append(f"{method}: no candidate")
             continue
         accepted, why = [], []
         for cand in candidates:
             try:
-                a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen)
+                a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
                 a, reason = None, f"numerical failure ({exc})"
             (accepted.append(a) if a is not None else why.append(reason))

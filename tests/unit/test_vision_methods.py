@@ -14,6 +14,7 @@ from vision.detect import Detection, detect_core
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
+from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.rbrown import rbrown_candidates
 from vision.recipes import REEL_TYPES, builtin_recipe, load_recipe
@@ -192,3 +193,25 @@ def test_non_images_raise_input_error():
         detect_core("not an image", builtin_recipe("paper"), MODEL)
     with pytest.raises(InputError):
         detect_core(np.zeros((100, 100), np.uint8), builtin_recipe("paper"), MODEL)
+
+
+def test_hint_vote_finds_a_half_hidden_border_that_the_pair_hough_misses():
+    # only the inner border shows (film over the outer one), and on little more than half its
+    # perimeter: round one end of its major axis the lit tube wall is as bright as the core's face
+    truth = _view(0.55, 25.0, 1.2, (0.015, 0.01))
+    image = draw_core(truth, np.random.default_rng(5), levels=(12, 110, 110))
+    inner = _border(truth, 0.077)
+    a, b, th = inner.axes_px[0] / 2 * 1.08, inner.axes_px[1] / 2 * 1.08, np.deg2rad(inner.angle_deg)
+    t = np.deg2rad(np.linspace(-80.0, 80.0, 81))
+    arc = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+    wall = np.vstack([[0.0, 0.0], arc]) + inner.center_px
+    cv2.fillPoly(image, [np.round(wall).astype(np.int32)], 110, cv2.LINE_AA)
+    recipe = builtin_recipe("envelope")
+    tilt = frame_with_z(truth.rotation[:, 2], np.zeros(3)).rotation
+    hint = tilt @ np.array([np.sin(np.deg2rad(1.5)), 0.0, np.cos(np.deg2rad(1.5))])  # 1.5 deg off
+    def off(c):
+        return max(np.hypot(*np.subtract(c.center_px, inner.center_px)), abs(c.axes_px[0] - inner.axes_px[0]) / 2,
+                   abs(c.axes_px[1] - inner.axes_px[1]) / 2)
+    assert all(off(c) > 6.0 for c in hough_candidates(WorkImage.of(image), recipe))  # no pair holds both ends
+    cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)
+    assert cands and off(cands[0]) < 4.0

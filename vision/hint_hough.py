@@ -1,0 +1,204 @@
+"""Centre vote for the core's borders as circles of the plane the axis hint gives.
+
+A circle seen by a camera whose optical axis is the circle's normal images as a circle: a plane
+parallel to the image plane is imaged by a similarity. So the working copy's edge points,
+undistorted and mapped by the homography ``H = K_v R K^-1`` of the camera turned onto the axis
+hint (``R``'s rows: the hint's plane basis and the hint), make both core borders circles about one
+centre, whatever their tilt and their place in the image (their normal is within a few degrees of
+the hint, which leaves them circles to a fraction of a px). Each point votes along its mapped
+gradient, both ways, for centres at the radii the recipe's size range allows; each of the best
+centre peaks gets the radius (within the size range at that centre: a border's radius there is
+about its image's semi-major axis over the cosine of its ray's angle to the hint) whose circle
+its radially facing points cover most; a peak covering enough of a circle gets its circle fitted
+(least squares) to the points on it that are clear of the lit tube wall (beside the wall the
+dark inside's outline is the wall's far edge, inside the border), and becomes the image ellipse
+(distorted px) of that circle. The vote needs no particular part of a border, so a border hidden
+on half its perimeter (the envelope's inner border beside the lit tube wall) still has its
+centre. The hint only shapes the start: the candidate is refined on the image like any other.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from calibration.camera_info import CameraModel
+from vision.border import clear_of_wall, partner_ellipse
+from vision.circle_pose import CirclePose, plane_basis
+from vision.edges import WorkImage
+from vision.ellipse import Ellipse
+from vision.gating import border_shape_reason
+from vision.recipes import Recipe
+
+MAX_POINTS = 3000        # edge points voting (random subsample), working-copy px
+VOTERS = 1500            # of them, the ones voting for centres (all measure the circles' coverage)
+VOTE_STEP = 2            # px between the radii a point votes at (each line of votes still crosses the centre's bin)
+PEAKS = 3                # centre peaks examined, best first
+RADIAL_COS = np.cos(np.deg2rad(12.0))  # a point counts for a circle when its normal is this close to radial
+MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover
+CENTRE_SEARCH_PX = 4    # a peak's circle centred within this of it (px of the turned view)
+INLIER_PX = 1.5         # a circle's points (its least-squares fit's) within this of it, px of the turned view
+MIN_FIT_POINTS = 20     # points of a circle's least-squares fit
+RADIUS_MARGIN = 0.9      # the size range widened by this factor (the mapped radius vs the image's semi-axes)
+
+
+def hinted_view(camera: CameraModel, hint: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The camera turned onto ``hint`` (3,): rotation ``R`` (3, 3) camera to turned frame, and the
+    homography (3, 3) from ideal full-resolution px to the turned view's px (``scale`` times the
+    camera's focal length fx, square pixels, the same principal point)."""
+    x, y = plane_basis(hint)
+    R = np.vstack([x, y, hint])
+    K = camera.K
+    Kv = np.array([[scale * K[0, 0], 0.0, scale * K[0, 2]], [0.0, scale * K[0, 0], scale * K[1, 2]], [0.0, 0.0, 1.0]])
+    return R, Kv @ R @ np.linalg.inv(K)
+
+
+def _map(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Points (N, 2) px through the homography ``H`` (3, 3)."""
+    p = pts @ H[:, :2].T + H[:, 2]
+    return p[:, :2] / p[:, 2:]
+
+
+def _ray(p: np.ndarray, fv: float, pp: np.ndarray) -> np.ndarray:
+    """The turned camera's ray (3,) through its px ``p`` (2,) (focal length ``fv``, principal point
+    ``pp`` (2,), px), at depth 1."""
+    return np.array([(p[0] - pp[0]) / fv, (p[1] - pp[1]) / fv, 1.0])
+
+
+def centre_votes(pts: np.ndarray, normal: np.ndarray, radii: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Accumulator (h, w) float32 of the centres that points ``pts`` (N, 2) px, voting both ways along
+    their unit ``normal`` (N, 2) at each of ``radii`` (R,) px, put in 1 px bins of ``[0, w) x [0, h)``."""
+    h, w = shape
+    acc = np.zeros(h * w, dtype=np.float64)
+    px, py = pts[:, 0, None].astype(np.float32), pts[:, 1, None].astype(np.float32)
+    sx, sy = (normal[:, 0, None] * radii[None, :]).astype(np.float32), (normal[:, 1, None] * radii[None, :]).astype(np.float32)
+    for sign in (1.0, -1.0):
+        ix, iy = np.floor(px + sign * sx).astype(np.int32), np.floor(py + sign * sy).astype(np.int32)
+        ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+        acc += np.bincount(iy[ok] * w + ix[ok], minlength=h * w)
+    return acc.reshape(h, w).astype(np.float32)
+
+
+def best_circle(pts: np.ndarray, normal: np.ndarray, centre: np.ndarray, radii: np.ndarray, density: float
+                ) -> tuple[np.ndarray, float, float]:
+    """The circle that the radially facing points of ``pts`` (N, 2) px (unit ``normal`` (N, 2)) cover
+    most, its centre within :data:`CENTRE_SEARCH_PX` of ``centre`` (2,) on a 2 px grid (the fit that
+    follows settles it) and its radius one of ``radii`` (R,) px, 1 px apart: centre (2,), radius and
+    the share of its perimeter covered (at ``density`` points per px of edge, +- 1 px)."""
+    g = np.arange(-CENTRE_SEARCH_PX, CENTRE_SEARCH_PX + 1.0, 2.0)
+    offsets = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    near = np.hypot(*(pts - centre).T) <= radii[-1] + CENTRE_SEARCH_PX + 2.0
+    pts, normal = pts[near], normal[near]
+    d = pts[None, :, :] - (centre + offsets)[:, None, :]  # (C, N, 2)
+    dist = np.hypot(d[..., 0], d[..., 1])
+    radial = np.abs((d * normal[None]).sum(axis=2)) >= RADIAL_COS * np.maximum(dist, 1e-9)
+    idx = np.floor(dist - radii[0] + 0.5).astype(np.int64)
+    ok = radial & (idx >= 0) & (idx < len(radii))
+    rows = np.broadcast_to(np.arange(len(offsets))[:, None], idx.shape)
+    nr = len(radii)
+    hist = np.bincount(rows[ok] * nr + idx[ok], minlength=len(offsets) * nr).reshape(len(offsets), nr).astype(float)
+    window = hist.copy()
+    window[:, 1:] += hist[:, :-1]
+    window[:, :-1] += hist[:, 1:]
+    coverage = window / (2.0 * np.pi * radii * density)
+    c, k = np.unravel_index(int(np.argmax(coverage)), coverage.shape)
+    return centre + offsets[c], float(radii[k]), float(coverage[c, k])
+
+
+def fit_circle(pts: np.ndarray, centre: np.ndarray, radius: float, iterations: int = 5
+               ) -> tuple[np.ndarray, float] | None:
+    """Geometric least-squares circle through ``pts`` (N, 2) px from ``centre`` (2,), ``radius`` px by
+    Gauss-Newton on the distances ``|p - c| - r``: centre (2,) and radius, or None (degenerate)."""
+    c, r = np.asarray(centre, dtype=float).copy(), float(radius)
+    for _ in range(iterations):
+        d = pts - c
+        dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+        J = np.column_stack([-d / dist[:, None], -np.ones(len(pts))])
+        try:
+            step = np.linalg.lstsq(J, -(dist - r), rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return None
+        c, r = c + step[:2], r + step[2]
+        if np.hypot(*step[:2]) < 1e-3 and abs(step[2]) < 1e-3:
+            break
+    return (c, r) if np.all(np.isfinite(c)) and r > 0 else None
+
+
+def _clear_circle(q: np.ndarray, normal: np.ndarray, ideal: np.ndarray, centre: np.ndarray, rho: float,
+                  R: np.ndarray, K: np.ndarray, hint: np.ndarray, fv: float, pp: np.ndarray
+                  ) -> tuple[np.ndarray, float] | None:
+    """The circle (centre (2,), radius, px of the turned view) fitted, twice, to the points ``q`` (N, 2)
+    (ideal px ``ideal`` (N, 2)) within :data:`INLIER_PX` of the circle ``centre``, ``rho`` and facing
+    radially, of those only the ones clear of the lit tube wall (:func:`vision.border.clear_of_wall`:
+    there the dark inside's outline is the wall's far edge, a little inside the border); None when
+    fewer than :data:`MIN_FIT_POINTS` are."""
+    for _ in range(2):
+        d = q - centre
+        dist = np.hypot(d[:, 0], d[:, 1])
+        on = (np.abs(dist - rho) <= INLIER_PX) & (np.abs((d * normal).sum(axis=1)) >= RADIAL_COS * dist)
+        on[on] = clear_of_wall(ideal[on], K, CirclePose(R.T @ _ray(centre, fv, pp), hint))
+        if on.sum() < MIN_FIT_POINTS:
+            return None
+        circle = fit_circle(q[on], centre, rho)
+        if circle is None:
+            return None
+        centre, rho = circle
+    return centre, rho
+
+
+def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint: np.ndarray) -> list[Ellipse]:
+    """Ellipses (full-resolution, distorted px) of the circles of the hint's plane that the edge
+    points' centre vote finds (see the module docstring), most covered first."""
+    f = work.scale
+    edges = work.edges(recipe)
+    pts, tan = edges.points, edges.tangent
+    if len(pts) < 20:
+        return []
+    rng = np.random.default_rng(0)
+    density = min(1.0, MAX_POINTS / len(pts))
+    if len(pts) > MAX_POINTS:
+        keep = rng.choice(len(pts), size=MAX_POINTS, replace=False)
+        pts, tan = pts[keep], tan[keep]
+    full = (pts + 0.5) / f - 0.5
+    step = np.column_stack([np.cos(tan), np.sin(tan)])
+    R, H = hinted_view(camera, hint, f)
+    ideal = camera.undistort_pixels(full)
+    q = _map(H, ideal)
+    t = _map(H, camera.undistort_pixels(full + step)) - q
+    normal = np.column_stack([-t[:, 1], t[:, 0]]) / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    # a border's radius in the turned view is about its image's semi-major axis over the cosine of
+    # the angle between its centre's ray and the hint (the ray's length at depth 1 in the turned view)
+    fv, pp = f * camera.K[0, 0], f * camera.K[:2, 2]
+    r_lo = RADIUS_MARGIN * recipe.radius_ratio * recipe.min_major_axis_px * f / 2.0
+    r_hi_axis = recipe.max_major_axis_px * f / 2.0 / RADIUS_MARGIN
+    longest = float(np.max(np.hypot((q[:, 0] - pp[0]) / fv, (q[:, 1] - pp[1]) / fv)))
+    radii = np.arange(np.floor(r_lo), np.ceil(r_hi_axis * np.sqrt(1.0 + longest ** 2)) + 1.0)
+    origin = np.floor(q.min(axis=0))
+    span = np.ceil(q.max(axis=0) - origin).astype(int) + 1
+    voters = slice(None, None, max(1, len(q) // VOTERS))
+    acc = cv2.GaussianBlur(centre_votes(q[voters] - origin, normal[voters], radii[::VOTE_STEP], (span[1], span[0])),
+                           (0, 0), 1.0)
+    found = []
+    for _ in range(PEAKS):
+        iy, ix = np.unravel_index(int(np.argmax(acc)), acc.shape)
+        if acc[iy, ix] <= 0:
+            break
+        cv2.circle(acc, (int(ix), int(iy)), int(r_lo / 2), 0.0, -1)  # the next peak is another centre
+        peak = np.array([ix + 0.5, iy + 0.5]) + origin
+        stretch = np.linalg.norm(_ray(peak, fv, pp))  # 1 / cos of its ray's angle to the hint
+        sizes = radii[(radii >= r_lo * stretch) & (radii <= r_hi_axis * stretch)]
+        if len(sizes) < 3:
+            continue
+        centre, rho, coverage = best_circle(q, normal, peak, sizes, density)
+        if coverage < MIN_COVERAGE:
+            continue
+        circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp)
+        if circle is None:
+            continue
+        centre, rho = circle
+        # the circle in the turned view at depth 1: its centre's ray and radius there
+        e = partner_ellipse(CirclePose(R.T @ _ray(centre, fv, pp), hint), rho / fv, 1.0, camera)
+        if e is not None and border_shape_reason(e, recipe) is None:
+            found.append((coverage, e))
+    found.sort(key=lambda c: -c[0])
+    return [e for _, e in found]
