@@ -26,7 +26,7 @@ wins. Any doubt gives ``found=False`` with the reason.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -387,6 +387,33 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
     return None
 
 
+def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray,
+                        camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list
+                        ) -> Detection | str:
+    """The detection one method's candidates settle (found, or a doubt no other method can remove:
+    another core in view, several cores, an undecidable pose), or why none of them was accepted.
+    ``elapsed_s`` of the detection is left 0 for the caller."""
+    accepted, why = [], []
+    for cand in candidates:
+        try:
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
+            a, reason = None, f"numerical failure ({exc})"
+        (accepted.append(a) if a is not None else why.append(reason))
+    best, reason = select_one(accepted)
+    if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
+        return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
+                         None, None, None, None, 0.0)
+    if best is not None:
+        return Detection(True, None, method, best.border, best.ellipse, best.reel2cam, 0.0)
+    if len(accepted) > 1:  # several cores: doubt, and no other method can remove it
+        return Detection(False, f"{method}: {reason}", None, None, None, None, 0.0)
+    if any(w.startswith(AMBIGUOUS) for w in why):  # the core is there, its pose undecidable for any method
+        return Detection(False, f"{method}: {next(w for w in why if w.startswith(AMBIGUOUS))}", None, None,
+                         None, None, 0.0)
+    return why[0] if why else reason
+
+
 def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hint: np.ndarray | None = None
                 ) -> Detection:
     """Find the one reel core in ``image`` and its pose (see the module docstring).
@@ -421,31 +448,17 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     for method in recipe.methods:
-        candidates = METHODS[method](work, recipe)[:MAX_CANDIDATES]
-        shaped = not candidates and method == "hough" and hint is not None
-        if shaped:  # the Hough's fallback: borders shaped by the hint, found by their centre
-            candidates = hinted_candidates(work, recipe, camera, hint)[:MAX_CANDIDATES]
-        if not candidates:
-            reasons.append(f"{method}: no candidate")
-            continue
-        accepted, why = [], []
-        for cand in candidates:
-            try:
-                a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
-            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
-                a, reason = None, f"numerical failure ({exc})"
-            (accepted.append(a) if a is not None else why.append(reason))
-        best, reason = select_one(accepted)
-        if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
-            return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
-                             None, None, None, None, time.perf_counter() - t0)
-        if best is not None:
-            return Detection(True, None, method, best.border, best.ellipse, best.reel2cam,
-                             time.perf_counter() - t0)
-        if len(accepted) > 1:  # several cores: doubt, and no other method can remove it
-            return Detection(False, f"{method}: {reason}", None, None, None, None, time.perf_counter() - t0)
-        if any(w.startswith(AMBIGUOUS) for w in why):  # the core is there, its pose undecidable for any method
-            return Detection(False, f"{method}: {next(w for w in why if w.startswith(AMBIGUOUS))}", None, None,
-                             None, None, time.perf_counter() - t0)
-        reasons.append(f"{method}: {why[0] if why else reason}")
+        finders = [(METHODS[method], False)]
+        if method == "hough" and hint is not None:  # then the borders shaped by the hint, found by their centre
+            finders.append((lambda w, r: hinted_candidates(w, r, camera, hint), True))
+        first_why = None
+        for find, shaped in finders:
+            candidates = find(work, recipe)[:MAX_CANDIDATES]
+            if not candidates:
+                continue
+            outcome = _candidates_outcome(candidates, method, shaped, image_f, camera, recipe, hint, seen)
+            if isinstance(outcome, Detection):
+                return replace(outcome, elapsed_s=time.perf_counter() - t0)
+            first_why = first_why or outcome
+        reasons.append(f"{method}: {first_why or 'no candidate'}")
     return Detection(False, "; ".join(reasons), None, None, None, None, time.perf_counter() - t0)
