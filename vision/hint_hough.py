@@ -71,7 +71,8 @@ def centre_votes(pts: np.ndarray, normal: np.ndarray, radii: np.ndarray, shape: 
     h, w = shape
     acc = np.zeros(h * w, dtype=np.float64)
     px, py = pts[:, 0, None].astype(np.float32), pts[:, 1, None].astype(np.float32)
-    sx, sy = (normal[:, 0, None] * radii[None, :]).astype(np.float32), (normal[:, 1, None] * radii[None, :]).astype(np.float32)
+    sx = (normal[:, 0, None] * radii[None, :]).astype(np.float32)
+    sy = (normal[:, 1, None] * radii[None, :]).astype(np.float32)
     for sign in (1.0, -1.0):
         ix, iy = np.floor(px + sign * sx).astype(np.int32), np.floor(py + sign * sy).astype(np.int32)
         ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)

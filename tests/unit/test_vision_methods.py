@@ -203,7 +203,8 @@ def test_hint_vote_finds_a_half_hidden_border_that_the_pair_hough_misses():
     inner = _border(truth, 0.077)
     a, b, th = inner.axes_px[0] / 2 * 1.08, inner.axes_px[1] / 2 * 1.08, np.deg2rad(inner.angle_deg)
     t = np.deg2rad(np.linspace(-80.0, 80.0, 81))
-    arc = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+    turn = np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+    arc = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ turn
     wall = np.vstack([[0.0, 0.0], arc]) + inner.center_px
     cv2.fillPoly(image, [np.round(wall).astype(np.int32)], 110, cv2.LINE_AA)
     recipe = builtin_recipe("envelope")

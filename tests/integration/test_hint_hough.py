@@ -1,0 +1,41 @@
+"""The Hough's fallback on rendered envelope views: borders shaped by the axis hint, found by their centre."""
+
+import numpy as np
+
+from fakes.camera import true_camera_model
+from tests.integration.test_more_passes import _bench_view
+from vision.detect import detect_core, evaluate_candidate
+from vision.edges import WorkImage
+from vision.hint_hough import hinted_candidates
+from vision.hough import hough_candidates
+from vision.recipes import builtin_recipe
+
+MODEL = true_camera_model()
+
+
+def _axis_deg(est, truth):
+    return np.rad2deg(np.arccos(np.clip(est.rotation[:, 2] @ truth.rotation[:, 2], -1.0, 1.0)))
+
+
+def test_a_core_whose_borders_no_point_pair_gives_is_found_by_the_hint_shaped_vote():
+    image, truth, hint = _bench_view(272)
+    recipe = builtin_recipe("envelope")
+    assert hough_candidates(WorkImage.of(image), recipe) == []  # the inner border shows on about half its perimeter
+    det = detect_core(image, recipe, MODEL, hint)
+    assert det.found and det.method == "hough", det.reason
+    assert _axis_deg(det.reel2cam, truth) <= 1.0
+    assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.005
+
+
+def test_a_faint_border_pose_from_a_hint_shaped_candidate_needs_the_far_end_to_confirm_it():
+    # the candidate is within 2 px of the inner border, but its refinement settles 3 deg off
+    # (the lit tube wall's edge taken for part of the border): not contradicted by the far end,
+    # yet not confirmed by it either
+    image, truth, hint = _bench_view(71)
+    recipe = builtin_recipe("envelope")
+    cand = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[0]
+    image_f = image.astype(np.float32)
+    loose, _ = evaluate_candidate(cand, "hough", image_f, MODEL, recipe, hint, [], shaped=False)
+    assert loose is not None and _axis_deg(loose.reel2cam, truth) > 2.0
+    shaped, why = evaluate_candidate(cand, "hough", image_f, MODEL, recipe, hint, [], shaped=True)
+    assert shaped is None and why
