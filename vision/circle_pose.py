@@ -256,7 +256,7 @@ class ConcentricFit:
 
 
 def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start: CirclePose,
-                   free: int | None = None) -> ConcentricFit | None:
+                   free: int | None = None, depths: list[float] | None = None) -> ConcentricFit | None:
     """Refine ``start`` on the edge points of one or more concentric coplanar circles.
 
     Parameters
@@ -270,6 +270,9 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         Index of a border whose radius is fitted too (its given radius the start): a border whose
         edge sits a little off its true radius (a faint rim) then gives the axis by its shape and
         leaves the distance to the other border's known radius.
+    depths : list of float or None
+        Each border's circle's distance along the normal from the centre's plane, m (None: all 0):
+        a circle further down the same axis (the tube's far rim) pins the normal by its lever arm.
 
     Minimises the first-order geometric distances of all points to the circles' images over the
     centre (3) and the normal (2, a small rotation of the start's), with a soft-L1 loss so stray
@@ -287,8 +290,11 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
         return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
 
+    depths = [0.0] * len(borders) if depths is None else depths
     pts_all = np.concatenate([pts for pts, _ in borders])
     owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
+    depth = np.repeat(np.asarray(depths, dtype=float), [len(pts) for pts, _ in borders])
+    levels = np.unique(depth)
     d_center = np.zeros((npar, 3))
     d_center[2:5] = np.eye(3) * z * 1e-3
     d_radii = None
@@ -301,7 +307,11 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         d_normal = np.zeros((npar, 3))
         d_normal[0] = (e1 - n * (n @ e1)) / length
         d_normal[1] = (e2 - n * (n @ e2)) / length
-        return _circles_sampson(c, n, np.asarray(radii)[owner], K, pts_all, d_normal, d_center, d_radii)
+        r_all = np.asarray(radii)[owner]
+        parts = [_circles_sampson(c + t * n, n, r_all[at], K, pts_all[at], d_normal, d_center + t * d_normal,
+                                  None if d_radii is None else d_radii[:, at])
+                 for t in levels for at in [depth == t]]
+        return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
     sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][:npar]), SOFT_L1_SCALE_PX)
     if sol is None:

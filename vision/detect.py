@@ -6,7 +6,8 @@ candidate of a method is refined at full resolution (undistorted sub-pixel edge 
 border (outer or inner) identified by its concentric partner, the other border refined too, the
 circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
 the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
-only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
+only where it is clear of the lit tube wall, or, where the tube's far end shows clearly, with the
+far rim's points instead of the outer border's, the tube's length pinning the axis) and gated: recipe ranges, fit, pose uncertainty, axis
 against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
 faint outer borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
@@ -39,7 +40,7 @@ from vision.contour import contour_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
-from vision.far_end import far_end_reason
+from vision.far_end import far_end_reason, far_rim_points
 from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
                            select_one, shape_reason, spread_reason)
 from vision.hough import hough_candidates
@@ -337,6 +338,12 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     outer is 10 % off), and its axis must agree within :data:`OUTER_AGREEMENT_RAD` with the outer
     border's own closed-form pose and within :data:`INNER_AGREEMENT_RAD` with the inner border's
     (a gross check only: the lit wall biases the inner border's shape).
+
+    Where the tube's far end shows clearly (:func:`vision.far_end.far_rim_points`, searched from
+    the fit's axis, else the hint's), the pose is instead the inner border's clear points and the
+    far rim's fitted at once (the far rim a reel thickness down the axis): the tube's length pins
+    the axis that the faint outer border's shape gives only loosely, and the agreement checks,
+    which guard that shape, give way to the fit holding both (RMS below the recipe's residual).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -359,6 +366,16 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     off = fit.radii[0] / outer_r - 1.0
     if abs(off) > FAINT_RADIUS_REL:
         return fit, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
+    for axis in (fit.pose.normal, hint):  # the far rim, searched from the fit's axis, else the hint's
+        far = None if axis is None else far_rim_points(image_f, camera, CirclePose(fit.pose.center, axis),
+                                                        ratio * outer_r, recipe.thickness)
+        if far is None:
+            continue
+        pinned = fit_concentric([(ref_i.points_ideal[clear], ratio * outer_r),
+                                 (camera.undistort_pixels(far), ratio * outer_r)], camera.K, fit.pose,
+                                depths=[0.0, recipe.thickness])
+        if pinned is not None and pinned.rms_px <= recipe.max_residual_px:
+            return pinned, ""
     own, why = own_pose(ref_o, "outer")
     if own is None:
         return fit, f"outer border: {why}"

@@ -1,4 +1,4 @@
-"""The far end of the core's tube, where the pose puts it: an axis check with a lever arm.
+"""The far end of the core's tube, where the pose puts it: an axis check and measurement with a lever arm.
 
 Looking into the core obliquely, one sees through the hole the tube's inner wall, lit by the ring
 light, down to the tube's far end (the reel's back face, a reel thickness deep), beyond which it
@@ -7,7 +7,8 @@ shows in the image depends on the axis through that lever arm: an axis 1 deg off
 about ``thickness * tan(1 deg)`` (some 9 px at 0.6 m for a 100 mm reel), while the front borders
 barely change. Along the visible part of the predicted far rim (seen through the front hole, on
 the wall's side that faces the camera) the image must step from the dark far end up to the lit
-wall close to the curve.
+wall close to the curve. Where the far end shows clearly, its rim's step points are found too
+(:func:`far_rim_points`), for the pose fit to take the axis from them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, plane_basis
-from vision.refine import normal_profiles
+from vision.refine import normal_profiles, subpixel_offsets
 
 POINTS = 240
 HALF_WIDTH_PX = 30.0
@@ -129,3 +130,66 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         return (f"the tube's far end is where an axis {best_tilt:.0f} deg off puts it ({best:.0%} of it, "
                 f"{base:.0%} where the pose does)")
     return None
+
+
+
+SEARCH_WINDOWS_PX = (30.0, 15.0, 8.0, 8.0, 8.0)  # the far rim search's half-widths, pass by pass
+TILT_STEP = np.deg2rad(0.2)     # for the far rim's offsets' derivative by the axis
+MIN_STRENGTH_REL = 0.3          # of the 80th percentile step: weaker steps do not count
+STEP_SPREAD = 3.0               # a step counts within this many MADs (at least STEP_NEAR_PX) of the median
+STEP_NEAR_PX = 3.0
+RIM_MAX_RMS_PX = 1.5            # the found rim: its steps' RMS about the rim the search ends on ...
+RIM_MIN_SHARE = 0.7             # ... the share of its visible normals with a step within STEP_NEAR_PX ...
+RIM_MIN_POINTS = 40             # ... and their number
+
+
+def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
+                   thickness: float) -> np.ndarray | None:
+    """The far rim's dark-to-lit step points, (N, 2) px, or None when the far end does not show clearly.
+
+    The axis of ``pose`` is tilted (its centre fixed) pass by pass, with a narrowing search window
+    (:data:`SEARCH_WINDOWS_PX`), until the predicted far rim lies on the strongest steps along its
+    normals: each pass fits the two tilt angles to the steps' offsets by least squares, through the
+    offsets' derivative by the tilt. The steps are taken only when they hold together at the end
+    (:data:`RIM_MAX_RMS_PX`, :data:`RIM_MIN_SHARE`, :data:`RIM_MIN_POINTS`): where the far end is too
+    dim the strongest steps are noise, scattered over the window. The points are the image's own
+    (the tilt only finds them); fitted with the front border they pin the axis by the tube's length.
+    """
+    n = pose.normal
+    h, w = image.shape
+    for half in SEARCH_WINDOWS_PX:
+        e1, e2 = plane_basis(n)
+        poses = [CirclePose(pose.center, n)] + [CirclePose(pose.center, np.cos(TILT_STEP) * n + np.sin(TILT_STEP) * e)
+                                                for e in (e1, e2)]
+        rims, vis = _visible_rims(poses, inner_radius, thickness)
+        px = camera.project(rims.reshape(-1, 3)).reshape(3, POINTS + 1, 2)
+        rim = px[0, :POINTS]
+        out = rim - px[0, POINTS]
+        out /= np.linalg.norm(out, axis=1, keepdims=True)
+        sel = vis[0]
+        for end in (-half, half):  # whole windows inside the image (as normal_profiles keeps them)
+            e = rim + end * out
+            sel = sel & (e[:, 0] >= 1) & (e[:, 0] <= w - 2) & (e[:, 1] >= 1) & (e[:, 1] <= h - 2)
+        if sel.sum() < RIM_MIN_POINTS:
+            return None
+        rim, out = rim[sel], out[sel]
+        J = np.stack([np.einsum("ij,ij->i", px[k, :POINTS][sel] - rim, out) for k in (1, 2)], axis=1) / TILT_STEP
+        _, _, offsets, d = normal_profiles(image, rim, out, half, BLUR_PX)
+        rows = np.arange(len(d))
+        k = np.clip(np.argmax(d, axis=1), 1, d.shape[1] - 2)
+        step, strength = subpixel_offsets(d, rows, k, offsets), d[rows, k]
+        strong = strength > MIN_STRENGTH_REL * np.percentile(strength, 80)
+        med = np.median(step[strong])
+        near = strong & (np.abs(step - med) < max(STEP_NEAR_PX, STEP_SPREAD * 1.4826 * np.median(np.abs(step[strong] - med))))
+        if near.sum() < RIM_MIN_POINTS:
+            return None
+        tilt = np.linalg.lstsq(J[near], step[near], rcond=None)[0]
+        m = n + tilt[0] * e1 + tilt[1] * e2
+        n = m / np.linalg.norm(m)
+    off = step - J @ tilt  # about the rim the search ends on
+    held = np.abs(off) < STEP_NEAR_PX
+    if (np.sqrt(np.mean(off[near] ** 2)) > RIM_MAX_RMS_PX or held.mean() < RIM_MIN_SHARE
+            or held.sum() < RIM_MIN_POINTS):
+        return None
+    keep = near & held
+    return rim[keep] + step[keep, None] * out[keep]

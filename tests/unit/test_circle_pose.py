@@ -101,3 +101,22 @@ def test_concentric_fit_with_a_free_radius_takes_the_distance_from_the_known_bor
     assert np.linalg.norm(free.pose.center - centre) < 0.4 * np.linalg.norm(fixed.pose.center - centre)
     assert np.linalg.norm(free.pose.center - centre) < 0.0015
     assert np.rad2deg(np.arccos(min(1.0, free.pose.normal @ normal))) < 0.3
+
+
+def test_a_circle_down_the_axis_pins_the_normal_a_half_arc_leaves_loose():
+    """Half an arc of the front circle leaves the normal loose; the same circle a tube length down
+    the axis (the far rim, ``depths``) pins it by its lever arm."""
+    centre, normal = np.array([0.02, 0.01, 0.6]), _normal(20.0, 0.4)
+    rng = np.random.default_rng(11)
+    r, depth = 0.0385, 0.1
+    half = _border_points(centre, normal, r)[:150] + rng.normal(0, 0.3, (150, 2))
+    far = _border_points(centre + depth * normal, normal, r)[150:] + rng.normal(0, 0.3, (150, 2))
+    start = CirclePose(centre + np.array([0.001, -0.001, 0.005]), _normal(22.0, 0.45))
+    alone = fit_concentric([(half, r)], K, start)
+    pinned = fit_concentric([(half, r), (far, r)], K, start, depths=[0.0, depth])
+    err = lambda f: np.rad2deg(np.arccos(min(1.0, f.pose.normal @ normal)))  # noqa: E731
+    assert err(pinned) < 0.1
+    assert err(pinned) < 0.3 * err(alone)
+    assert pinned.spread.axis < 0.3 * alone.spread.axis
+    assert np.linalg.norm(pinned.pose.center - centre) < 0.001
+    assert pinned.rms_px < 0.5

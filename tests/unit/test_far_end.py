@@ -1,10 +1,10 @@
-"""The tube's far end tells an axis a few degrees off."""
+"""The tube's far end tells an axis a few degrees off, and its rim's points are found from one."""
 
 import cv2
 import numpy as np
 
 from vision.circle_pose import CirclePose, ring_points
-from vision.far_end import far_end_reason, near_shares, tilted
+from vision.far_end import far_end_reason, far_rim_points, near_shares, tilted
 
 from test_vision_methods import MODEL, _view
 
@@ -57,3 +57,20 @@ def test_a_pose_from_weaker_evidence_needs_the_far_end_to_confirm_it():
     assert "confirms the pose on" in far_end_reason(img, MODEL, off, RI, T, min_share=0.3)
     blank = np.full_like(img, 100.0)  # no tube inside: nothing to confirm with
     assert far_end_reason(blank, MODEL, pose, RI, T, min_share=0.3) is not None
+
+
+def test_the_far_rim_is_found_from_an_axis_two_degrees_off():
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(8))
+    pts = far_rim_points(img, MODEL, tilted(pose, np.deg2rad(2.0), 1.0), RI, T)
+    assert pts is not None and len(pts) >= 40
+    far = CirclePose(pose.center + T * pose.normal, pose.normal)
+    rim = MODEL.project(ring_points(far, np.array([RI]), 7200))
+    gap = np.min(np.linalg.norm(pts[:, None, :] - rim[None], axis=2), axis=1)
+    assert np.median(gap) < 0.5 and gap.max() < 2.0  # on the true rim (its blurred step)
+
+
+def test_no_far_rim_where_the_far_end_does_not_show():
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(9))
+    rng = np.random.default_rng(10)
+    flat = np.full_like(img, 60.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)  # lit wall, no far end
+    assert far_rim_points(flat, MODEL, pose, RI, T) is None
