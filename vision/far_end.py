@@ -13,6 +13,7 @@ wall close to the curve. Where the far end shows clearly, its rim's step points 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from calibration.camera_info import CameraModel
@@ -138,9 +139,23 @@ TILT_STEP = np.deg2rad(0.2)     # for the far rim's offsets' derivative by the a
 MIN_STRENGTH_REL = 0.3          # of the 80th percentile step: weaker steps do not count
 STEP_SPREAD = 3.0               # a step counts within this many MADs (at least STEP_NEAR_PX) of the median
 STEP_NEAR_PX = 3.0
+RIM_SMOOTH = 4.0                # neighbouring normals (sigma) over which the profiles are averaged along the rim
 RIM_MAX_RMS_PX = 1.5            # the found rim: its steps' RMS about the rim the search ends on ...
 RIM_MIN_SHARE = 0.7             # ... the share of its visible normals with a step within STEP_NEAR_PX ...
 RIM_MIN_POINTS = 40             # ... and their number
+
+
+def _along_rim(d: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Profiles ``d`` (K, M) of the rim's normals ``index`` (K,) (increasing, of :data:`POINTS`)
+    averaged with their neighbours along the rim (Gaussian, :data:`RIM_SMOOTH` normals), across the
+    rim's start where the visible part wraps round it."""
+    gaps = np.diff(np.concatenate([index, index[:1] + POINTS]))
+    first = (int(np.argmax(gaps)) + 1) % len(index)  # the visible arc starts after the widest gap
+    order = np.roll(np.arange(len(index)), -first)
+    out = np.empty_like(d)
+    out[order] = cv2.GaussianBlur(d[order].astype(np.float32), (0, 0), sigmaX=1e-3, sigmaY=RIM_SMOOTH,
+                                  borderType=cv2.BORDER_REPLICATE)
+    return out
 
 
 def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
@@ -149,7 +164,8 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
 
     The axis of ``pose`` is tilted (its centre fixed) pass by pass, with a narrowing search window
     (:data:`SEARCH_WINDOWS_PX`), until the predicted far rim lies on the strongest steps along its
-    normals: each pass fits the two tilt angles to the steps' offsets by least squares, through the
+    normals (their profiles averaged with their neighbours' along the rim, where the step moves
+little: a dim far end's steps stand out of the noise): each pass fits the two tilt angles to the steps' offsets by least squares, through the
     offsets' derivative by the tilt. The steps are taken only when they hold together at the end
     (:data:`RIM_MAX_RMS_PX`, :data:`RIM_MIN_SHARE`, :data:`RIM_MIN_POINTS`): where the far end is too
     dim the strongest steps are noise, scattered over the window. The points are the image's own
@@ -175,6 +191,7 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         rim, out = rim[sel], out[sel]
         J = np.stack([np.einsum("ij,ij->i", px[k, :POINTS][sel] - rim, out) for k in (1, 2)], axis=1) / TILT_STEP
         _, _, offsets, d = normal_profiles(image, rim, out, half, BLUR_PX)
+        d = _along_rim(d, np.nonzero(sel)[0])
         rows = np.arange(len(d))
         k = np.clip(np.argmax(d, axis=1), 1, d.shape[1] - 2)
         step, strength = subpixel_offsets(d, rows, k, offsets), d[rows, k]

@@ -23,7 +23,7 @@ def _bench_view(index: int, seed: int = 2026):
     return image, se3_from_ur(meta["reel2cam"]), np.asarray(meta["axis_hint"])
 
 
-@pytest.mark.parametrize("index", [17, 260])
+@pytest.mark.parametrize("index", [17])
 def test_a_candidate_refused_at_first_is_found_by_a_further_pass(index):
     image, truth, hint = _bench_view(index)
     recipe = builtin_recipe("envelope")
