@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from calibration.camera_info import CameraModel
-from vision.circle_pose import CirclePose, ring_points
+from vision.circle_pose import CirclePose, on_plane, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
 from vision.refine import Refined, edge_profiles
@@ -259,8 +259,7 @@ def clear_of_wall(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose,
     ndarray (N,) bool
     """
     rays = np.column_stack([points_ideal, np.ones(len(points_ideal))]) @ np.linalg.inv(K).T
-    on_face = rays * ((pose.center @ pose.normal) / (rays @ pose.normal))[:, None]
-    radial = on_face - pose.center
+    radial = on_plane(points_ideal, K, pose) - pose.center
     radial -= np.outer(radial @ pose.normal, pose.normal)
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
     slope = (rays * radial).sum(axis=1) / (rays @ pose.normal)

@@ -334,6 +334,13 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
                          tuple(radii))
 
 
+def on_plane(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose) -> np.ndarray:
+    """Where the camera rays through ``points_ideal`` (N, 2) ideal px meet the plane of ``pose``:
+    (N, 3) m in the camera frame."""
+    rays = np.column_stack([points_ideal, np.ones(len(points_ideal))]) @ np.linalg.inv(K).T
+    return rays * ((pose.center @ pose.normal) / (rays @ pose.normal))[:, None]
+
+
 def ring_points(pose: CirclePose, radii: np.ndarray, n: int) -> np.ndarray:
     """Points on circles of ``radii`` (k,) m concentric with ``pose``, in its plane, at ``n`` angles.
 

@@ -35,7 +35,7 @@ from motion.pose import frame_with_z
 from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence,
                            clear_of_wall, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_poses, fit_concentric, mean_pose,
-                                pose_spread, separation)
+                                on_plane, pose_spread, separation)
 from vision.contour import contour_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
@@ -339,11 +339,14 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     border's own closed-form pose and within :data:`INNER_AGREEMENT_RAD` with the inner border's
     (a gross check only: the lit wall biases the inner border's shape).
 
-    Where the tube's far end shows clearly (:func:`vision.far_end.far_rim_points`, searched from
-    the fit's axis, else the hint's), the pose is instead the inner border's clear points and the
-    far rim's fitted at once (the far rim a reel thickness down the axis): the tube's length pins
-    the axis that the faint outer border's shape gives only loosely, and the agreement checks,
-    which guard that shape, give way to the fit holding both (RMS below the recipe's residual).
+    Where the tube's far end shows clearly (:func:`_pinned_by_far_rim`, searched from the fit's
+    axis, else the hint's), the pose is instead the inner border's clear points and the far rim's
+    fitted at once (the far rim a reel thickness down the axis): the tube's length pins the axis
+    that the faint outer border's shape gives only loosely, and the agreement checks, which guard
+    that shape, give way to the fit holding both (RMS below the recipe's residual). So does the
+    two borders' fit itself when it does not hold (the far rim then searched from the inner
+    border's own axis, else the hint's): the outer border must then still lie at the core's radius
+    (within :data:`FAINT_RADIUS_REL`, its points' median on the pose's plane).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -361,27 +364,47 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
         return None, "too little of the inner border is clear of the lit tube wall"
     fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal[clear], ratio * outer_r)], camera.K,
                          start, free=0)
-    if fit is None or fit.rms_px > recipe.max_residual_px:
+    holds = fit is not None and fit.rms_px <= recipe.max_residual_px
+    if holds:
+        off = fit.radii[0] / outer_r - 1.0
+        if abs(off) > FAINT_RADIUS_REL:
+            return fit, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
+    base = fit.pose if holds else start
+    pinned = _pinned_by_far_rim(ref_i.points_ideal[clear], camera, recipe, image_f, base.center, (base.normal, hint))
+    if pinned is not None:
+        if not holds:  # the outer border's shape is off; it must still lie at the core's radius
+            r = np.median(np.linalg.norm(on_plane(ref_o.points_ideal, camera.K, pinned.pose) - pinned.pose.center, axis=1))
+            off = r / outer_r - 1.0
+            if abs(off) > FAINT_RADIUS_REL:
+                return pinned, f"the outer border lies at a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
+        return pinned, ""
+    if not holds:
         return None, "the borders do not fit one circle pose"
-    off = fit.radii[0] / outer_r - 1.0
-    if abs(off) > FAINT_RADIUS_REL:
-        return fit, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
-    for axis in (fit.pose.normal, hint):  # the far rim, searched from the fit's axis, else the hint's
-        far = None if axis is None else far_rim_points(image_f, camera, CirclePose(fit.pose.center, axis),
-                                                        ratio * outer_r, recipe.thickness)
-        if far is None:
-            continue
-        pinned = fit_concentric([(ref_i.points_ideal[clear], ratio * outer_r),
-                                 (camera.undistort_pixels(far), ratio * outer_r)], camera.K, fit.pose,
-                                depths=[0.0, recipe.thickness])
-        if pinned is not None and pinned.rms_px <= recipe.max_residual_px:
-            return pinned, ""
     own, why = own_pose(ref_o, "outer")
     if own is None:
         return fit, f"outer border: {why}"
     why = (_agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
            or _agreement_reason("inner", start.normal, fit.pose.normal, INNER_AGREEMENT_RAD))
     return fit, why or ""
+
+
+def _pinned_by_far_rim(inner_pts: np.ndarray, camera: CameraModel, recipe: Recipe, image_f: np.ndarray,
+                       centre: np.ndarray, axes: tuple[np.ndarray | None, ...]) -> ConcentricFit | None:
+    """The pose of the inner border's points ``inner_pts`` (N, 2) ideal px and the tube's far rim fitted
+    at once, the far rim searched (:func:`vision.far_end.far_rim_points`) about ``centre`` (3,) m from
+    each of ``axes`` in turn (unit (3,), None skipped); None when it does not show clearly or the fit
+    does not hold both (RMS above the recipe's residual)."""
+    inner_r = recipe.radius_ratio * recipe.core_outer_diameter / 2.0
+    for axis in axes:
+        far = None if axis is None else far_rim_points(image_f, camera, CirclePose(centre, axis), inner_r,
+                                                        recipe.thickness)
+        if far is None:
+            continue
+        pinned = fit_concentric([(inner_pts, inner_r), (camera.undistort_pixels(far), inner_r)], camera.K,
+                                CirclePose(centre, axis), depths=[0.0, recipe.thickness])
+        if pinned is not None and pinned.rms_px <= recipe.max_residual_px:
+            return pinned
+    return None
 
 
 def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, limit: float) -> str | None:
