@@ -2,23 +2,23 @@
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy. Every
-candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
-border (outer or inner) identified by its concentric partner, the other border refined too, the
-circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
-the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
-only where it is clear of the lit tube wall, or, where the tube's far end shows clearly, with the
-far rim's points instead of the outer border's, the tube's length pinning the axis) and gated: recipe ranges, fit, pose uncertainty, axis
-against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
-faint outer borders), the winding's look and, for faint outer borders, the tube's far end
-(:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
-edge points off the borders' arcs, and the outer border's own axis must agree with the two
-borders'. A faint border's candidate that does not settle under the refinement is refined as the
-faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not
-only not contradicted; one refused after its two borders' fit gets further passes, each from where
-the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
-is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. The first method that leaves exactly one core, with no other core seen,
-wins. Any doubt gives ``found=False`` with the reason.
+candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its border
+(outer or inner) identified by its concentric partner, the other border refined too, the circle pose
+solved (closed form, then fitted to both borders at once; a faint outer border, as the envelope's,
+refined by :mod:`vision.faint` and fitted with its radius free, the inner one only where it is clear
+of the lit tube wall, or, where the tube's far end shows clearly, with the far rim's points instead
+of the outer border's, the tube's length pinning the axis) and gated: recipe ranges, fit, pose
+uncertainty, axis against the hint, the dark hole inside the inner border, an evenly lit annulus
+(strictly for faint outer borders), the winding's look and, for faint outer borders, the tube's far
+end (:mod:`vision.far_end`; unless its rim pinned the pose); for strong borders also the pose's
+footing: it must not rest on scattered edge points off the borders' arcs, and the outer border's own
+axis must agree with the two borders'. A faint border's candidate that does not settle under the
+refinement is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be
+confirmed by the far end, not only not contradicted; one refused after its two borders' fit gets
+further passes, each from where the last fit puts the inner border, in a narrow window. Which of the
+two pose solutions is real is told by the axis hint and by the inside of the core's tube
+(:mod:`vision.tube`), which must not contradict each other. The first method that leaves exactly one
+core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
@@ -241,11 +241,11 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if other is not None and (other.residual_px > recipe.max_residual_px or other.support < PARTNER_SUPPORT):
         other = None
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
-    faint_fit = None
+    faint_fit, pinned = None, False
     if recipe.both_borders:
         if other is None:
             return None, "only one core border refines (the recipe wants both)", None
-        faint_fit, why = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
+        faint_fit, why, pinned = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
         if why:
             return None, why, faint_fit
     if border == "inner":
@@ -254,6 +254,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     own_outer = pose if border == "outer" else None  # the outer border's own closed-form pose
     strong_fit = None  # the strong borders' points and their fit
     if bisector:  # near-frontal: the closed-form bisector of the candidate's border
+        pinned = False  # (a far rim pinned the two borders' pose, not this one)
         spread = pose_spread(ref.ideal, ref.cov, camera.K, recipe.border_diameter(border) / 2.0, pose, True)
     elif recipe.both_borders:
         pose, spread = faint_fit.pose, faint_fit.spread
@@ -285,7 +286,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)
     why = why or winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
                                 recipe.winding_ratio_max)
-    if not why and recipe.both_borders:  # the faint border's pose, checked through the tube's length
+    if not why and recipe.both_borders and not pinned:  # the faint border's pose, checked through the tube's
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                              UNSETTLED_FAR_END_SHARE if unsettled else None)
     if why:
@@ -322,9 +323,10 @@ def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricF
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,
                      hint: np.ndarray | None, image_f: np.ndarray, found: tuple[str, CirclePose]
-                     ) -> tuple[ConcentricFit | None, str]:
-    """Both borders fitted to one circle pose with the faint outer border's radius free, and why it
-    is refused ('' when it is not); the fit is None when none holds the points.
+                     ) -> tuple[ConcentricFit | None, str, bool]:
+    """Both borders fitted to one circle pose with the faint outer border's radius free, why it is
+    refused ('' when it is not), and whether the tube's far rim pinned it (see below); the fit is
+    None when none holds the points.
 
     ``found`` is the candidate's border (``outer`` or ``inner``) and its chosen pose taken as the
     outer border (:func:`_refined_pose`), which is not solved again here.
@@ -357,35 +359,38 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
 
     start, why = own_pose(ref_i, "inner")
     if start is None:
-        return None, f"inner border: {why}"
+        return None, f"inner border: {why}", False
     start = CirclePose(start.center * ratio, start.normal)
     clear = clear_of_wall(ref_i.points_ideal, camera.K, start)
     if clear.sum() < MIN_CLEAR_POINTS:
-        return None, "too little of the inner border is clear of the lit tube wall"
+        return None, "too little of the inner border is clear of the lit tube wall", False
     fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal[clear], ratio * outer_r)], camera.K,
                          start, free=0)
     holds = fit is not None and fit.rms_px <= recipe.max_residual_px
     if holds:
         off = fit.radii[0] / outer_r - 1.0
         if abs(off) > FAINT_RADIUS_REL:
-            return fit, f"the outer border fits a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
+            return fit, (f"the outer border fits a radius {off:+.1%} off the core's "
+                         f"(limit {FAINT_RADIUS_REL:.0%})"), False
     base = fit.pose if holds else start
     pinned = _pinned_by_far_rim(ref_i.points_ideal[clear], camera, recipe, image_f, base.center, (base.normal, hint))
     if pinned is not None:
         if not holds:  # the outer border's shape is off; it must still lie at the core's radius
-            r = np.median(np.linalg.norm(on_plane(ref_o.points_ideal, camera.K, pinned.pose) - pinned.pose.center, axis=1))
+            on_face = on_plane(ref_o.points_ideal, camera.K, pinned.pose)
+            r = float(np.median(np.linalg.norm(on_face - pinned.pose.center, axis=1)))
             off = r / outer_r - 1.0
             if abs(off) > FAINT_RADIUS_REL:
-                return pinned, f"the outer border lies at a radius {off:+.1%} off the core's (limit {FAINT_RADIUS_REL:.0%})"
-        return pinned, ""
+                return pinned, (f"the outer border lies at a radius {off:+.1%} off the core's "
+                                f"(limit {FAINT_RADIUS_REL:.0%})"), True
+        return pinned, "", True
     if not holds:
-        return None, "the borders do not fit one circle pose"
+        return None, "the borders do not fit one circle pose", False
     own, why = own_pose(ref_o, "outer")
     if own is None:
-        return fit, f"outer border: {why}"
+        return fit, f"outer border: {why}", False
     why = (_agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
            or _agreement_reason("inner", start.normal, fit.pose.normal, INNER_AGREEMENT_RAD))
-    return fit, why or ""
+    return fit, why or "", False
 
 
 def _pinned_by_far_rim(inner_pts: np.ndarray, camera: CameraModel, recipe: Recipe, image_f: np.ndarray,

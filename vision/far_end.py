@@ -165,11 +165,12 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     The axis of ``pose`` is tilted (its centre fixed) pass by pass, with a narrowing search window
     (:data:`SEARCH_WINDOWS_PX`), until the predicted far rim lies on the strongest steps along its
     normals (their profiles averaged with their neighbours' along the rim, where the step moves
-little: a dim far end's steps stand out of the noise): each pass fits the two tilt angles to the steps' offsets by least squares, through the
-    offsets' derivative by the tilt. The steps are taken only when they hold together at the end
-    (:data:`RIM_MAX_RMS_PX`, :data:`RIM_MIN_SHARE`, :data:`RIM_MIN_POINTS`): where the far end is too
-    dim the strongest steps are noise, scattered over the window. The points are the image's own
-    (the tilt only finds them); fitted with the front border they pin the axis by the tube's length.
+    little: a dim far end's steps stand out of the noise): each pass fits the two tilt angles to the
+    steps' offsets by least squares, through the offsets' derivative by the tilt. The steps are
+    taken only when they hold together at the end (:data:`RIM_MAX_RMS_PX`, :data:`RIM_MIN_SHARE`,
+    :data:`RIM_MIN_POINTS`): where the far end is too dim the strongest steps are noise, scattered
+    over the window. The points are the image's own (the tilt only finds them); fitted with the
+    front border they pin the axis by the tube's length.
     """
     n = pose.normal
     h, w = image.shape
@@ -197,7 +198,8 @@ little: a dim far end's steps stand out of the noise): each pass fits the two ti
         step, strength = subpixel_offsets(d, rows, k, offsets), d[rows, k]
         strong = strength > MIN_STRENGTH_REL * np.percentile(strength, 80)
         med = np.median(step[strong])
-        near = strong & (np.abs(step - med) < max(STEP_NEAR_PX, STEP_SPREAD * 1.4826 * np.median(np.abs(step[strong] - med))))
+        spread = STEP_SPREAD * 1.4826 * np.median(np.abs(step[strong] - med))
+        near = strong & (np.abs(step - med) < max(STEP_NEAR_PX, spread))
         if near.sum() < RIM_MIN_POINTS:
             return None
         tilt = np.linalg.lstsq(J[near], step[near], rcond=None)[0]

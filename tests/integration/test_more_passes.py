@@ -23,9 +23,9 @@ def _bench_view(index: int, seed: int = 2026):
     return image, se3_from_ur(meta["reel2cam"]), np.asarray(meta["axis_hint"])
 
 
-@pytest.mark.parametrize("index", [17])
-def test_a_candidate_refused_at_first_is_found_by_a_further_pass(index):
-    image, truth, hint = _bench_view(index)
+@pytest.mark.parametrize("seed, index", [(8, 110), (11, 89)])
+def test_a_candidate_refused_at_first_is_found_by_a_further_pass(seed, index):
+    image, truth, hint = _bench_view(index, seed)
     recipe = builtin_recipe("envelope")
     det = detect_core(image, recipe, MODEL, hint)
     assert det.found, det.reason
