@@ -48,10 +48,27 @@ class CameraModel:
     dist: np.ndarray
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
-        """Project points (N, 3) in the camera frame, m, to distorted pixels (N, 2)."""
-        pts = np.asarray(points_cam, dtype=np.float64).reshape(-1, 1, 3)
-        px, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, self.dist)
-        return px.reshape(-1, 2)
+        """Project points (N, 3) in the camera frame, m, to distorted pixels (N, 2).
+
+        OpenCV's ``projectPoints`` with no rotation or translation, its operations in its order (the
+        same pixels to the last bit) without the Jacobian it always computes; a point at depth 0 is
+        taken at depth 1, as there.
+        """
+        pts = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+        z = pts[:, 2]
+        inv_z = np.divide(1.0, z, out=np.ones_like(z), where=z != 0)
+        x, y = pts[:, 0] * inv_z, pts[:, 1] * inv_z
+        k1, k2, p1, p2, k3, k4, k5, k6 = [*self.dist.tolist(), 0.0, 0.0, 0.0][:8]
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        a1 = 2 * x * y
+        radial = 1 + k1 * r2 + k2 * r4 + k3 * r6
+        inv_den = 1.0 / (1 + k4 * r2 + k5 * r4 + k6 * r6)
+        px = np.empty((len(pts), 2))
+        px[:, 0] = (x * radial * inv_den + p1 * a1 + p2 * (r2 + 2 * x * x)) * self.K[0, 0] + self.K[0, 2]
+        px[:, 1] = (y * radial * inv_den + p1 * (r2 + 2 * y * y) + p2 * a1) * self.K[1, 1] + self.K[1, 2]
+        return px
 
     def undistort_pixels(self, px: np.ndarray) -> np.ndarray:
         """Distorted pixels (N, 2) to ideal (undistorted) pixels (N, 2) of the same camera matrix."""

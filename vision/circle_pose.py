@@ -184,15 +184,17 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     s = P @ b.T  # (N, 2P): du = a s
     Dua = Du @ a.T
     npar = len(d_normal)
+    # dq = 2 (D u . du) and the change of g along it, dg = 2 (D du) Hi[:, :2], taken as g . dg (all the
+    # Jacobian needs of it) = 2 (s (D h . a) + (D u . a) (g . b[:2])) with h = Hi[:, :2] g
     dq = 2.0 * (s * Dua)
-    dg = 2.0 * (s.T[:, :, None] * (D @ (a[:, :, None] * Hi[None, :, :2])) + Dua.T[:, :, None] * b[:, None, :2])
+    gdg = 2.0 * (s * ((D * (g @ Hi[:, :2].T)) @ a.T) + Dua * (g @ b[:, :2].T))
     dq = dq[:, :npar] + dq[:, npar:]
-    dg = dg[:npar] + dg[npar:]  # (P, N, 2)
+    gdg = gdg[:, :npar] + gdg[:, npar:]  # (N, P)
     if d_radii is not None:
         dr2 = 2.0 * radii * d_radii  # (P, N)
         dq -= (dr2 * u[:, 2] ** 2).T
-        dg -= 2.0 * (dr2 * u[:, 2])[:, :, None] * Hi[2, :2]
-    J = dq / norm_g[:, None] - res[:, None] * np.einsum("nk,pnk->np", g, dg) / norm_g[:, None] ** 2
+        gdg -= (2.0 * dr2 * (u[:, 2] * (g @ Hi[2, :2]))).T
+    J = dq / norm_g[:, None] - res[:, None] * gdg / norm_g[:, None] ** 2
     return res, J
 
 

@@ -20,8 +20,8 @@ import numpy as np
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
 from vision.fits import robust_fit
-from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, refined_from_points,
-                           subpixel_offsets)
+from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, noise_level,
+                           refined_from_points, subpixel_offsets)
 
 NARROW_PX = 2.5      # half-width of the second pass round the first fit, px
 MIN_POINTS = 20
@@ -51,7 +51,7 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tupl
     k = np.argmax(d, axis=1)
     rows = np.arange(len(d))
     peak = d[rows, k]
-    noise = 1.4826 * float(np.median(np.abs(d - np.median(d, axis=1, keepdims=True))))
+    noise = noise_level(deriv)
     good = (peak > max(NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
     if not good.any():
         return np.zeros((0, 2)), 0.0

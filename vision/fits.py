@@ -21,20 +21,29 @@ from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, samp
 
 def _normalise(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     pts = np.asarray(pts, dtype=float)
-    m = pts.mean(axis=0)
+    n = len(pts)
+    m = np.add.reduce(pts, axis=0) / n  # pts.mean(axis=0), without its overhead
     d = pts - m
-    s = float(np.sqrt((d * d).sum(axis=1).mean())) or 1.0
+    dd = d * d
+    s = float(np.sqrt(np.add.reduce(dd[:, 0] + dd[:, 1]) / n)) or 1.0
     return d / s, m, s
+
+
+_CONIC_INDEX = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])  # conic vector -> symmetric matrix entries
+_CONIC_HALVES = np.array([[1.0, 0.5, 0.5], [0.5, 1.0, 0.5], [0.5, 0.5, 1.0]])
+_VECTOR_INDEX = np.array([0, 1, 4, 2, 5, 8])  # symmetric matrix (raveled) -> conic vector entries
+_VECTOR_DOUBLES = np.array([1.0, 2.0, 1.0, 2.0, 2.0, 1.0])
 
 
 def _denormalise(coeffs: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
     """Conic in normalised coords (x = (p - m) / s) to pixel coords p."""
-    A, B, C, D, E, F = coeffs
-    T = np.array([[1 / s, 0, -m[0] / s], [0, 1 / s, -m[1] / s], [0, 0, 1]])
-    M = np.array([[A, B / 2, D / 2], [B / 2, C, E / 2], [D / 2, E / 2, F]])
-    P = T.T @ M @ T
-    out = np.array([P[0, 0], 2 * P[0, 1], P[1, 1], 2 * P[0, 2], 2 * P[1, 2], P[2, 2]])
-    return out / np.linalg.norm(out)
+    T = np.zeros((3, 3))
+    T[0, 0] = T[1, 1] = 1 / s
+    T[:2, 2] = -m / s
+    T[2, 2] = 1.0
+    P = T.T @ (coeffs[_CONIC_INDEX] * _CONIC_HALVES) @ T
+    out = P.ravel()[_VECTOR_INDEX] * _VECTOR_DOUBLES
+    return out / np.sqrt(out @ out)
 
 
 def _design(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -63,15 +72,18 @@ def fit_direct(pts: np.ndarray) -> np.ndarray | None:
     except np.linalg.LinAlgError:
         return None
     M = S1 + S2 @ T
-    M = np.array([M[2] / 2, -M[1], M[0] / 2])  # C1^-1 M with C1 = [[0,0,2],[0,-1,0],[2,0,0]]
+    M = M[::-1] * _C1_INV  # C1^-1 M with C1 = [[0,0,2],[0,-1,0],[2,0,0]]
     w, V = np.linalg.eig(M)
     V = np.real(V)
-    cond = 4 * V[0] * V[2] - V[1] ** 2
+    cond = 4 * V[0] * V[2] - V[1] * V[1]
     ok = np.flatnonzero(cond > 0)
     if ok.size == 0:
         return None
-    a1 = V[:, ok[np.argmin(np.abs(np.real(w[ok])))]]
+    a1 = V[:, ok[np.argmin(np.abs(np.real(w[ok])))] if ok.size > 1 else ok[0]]
     return _denormalise(np.concatenate([a1, T @ a1]), m, s)
+
+
+_C1_INV = np.array([[0.5], [-1.0], [0.5]])  # C1^-1 of fit_direct, applied to the rows reversed
 
 
 def fit_bookstein(pts: np.ndarray) -> np.ndarray | None:
@@ -244,6 +256,14 @@ def median(x: np.ndarray) -> float:
         return float(np.partition(x, h)[h])
     p = np.partition(x, (h - 1, h))
     return float((p[h - 1] + p[h]) / 2)
+
+
+def row_medians(x: np.ndarray) -> np.ndarray:
+    """Medians (K,) of the rows of the finite 2-D array ``x`` (K, M): :func:`numpy.median`'s values
+    along ``axis=1``, from a sort of the rows (for short rows faster than its partition)."""
+    srt = np.sort(x, axis=1)
+    h = x.shape[1] // 2
+    return srt[:, h] if x.shape[1] % 2 else (srt[:, h - 1] + srt[:, h]) / 2
 
 
 def robust_fit(pts: np.ndarray, rounds: int = 3, k: float = 3.0, floor_px: float = 0.3

@@ -19,7 +19,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
-from vision.fits import fit_geometric, geometric_covariance, median, robust_fit
+from vision.fits import fit_geometric, geometric_covariance, median, robust_fit, row_medians
 
 NORMALS = 360
 STEP_PX = 0.5
@@ -83,19 +83,25 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
     """
     h, w = image.shape
     offsets = np.arange(-half_width, half_width + 1e-9, STEP_PX)
+    # one coordinate at a time: (K, M) arrays, not a (K, M, 2) broadcast with its short inner loop
+    mx = np.multiply.outer(normal[:, 0], offsets)
+    mx += base[:, 0, None]
+    my = np.multiply.outer(normal[:, 1], offsets)
+    my += base[:, 1, None]
     ok = np.ones(len(base), dtype=bool)
-    for end in (offsets[0], offsets[-1]):
-        x, y = base[:, 0] + normal[:, 0] * end, base[:, 1] + normal[:, 1] * end
+    for end in (0, -1):
+        x, y = mx[:, end], my[:, end]
         ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
-    base, normal = base[ok], normal[ok]
+    if not ok.all():
+        base, normal, mx, my = base[ok], normal[ok], mx[ok], my[ok]
     if len(base) == 0:
         return base, normal, offsets, np.zeros((0, offsets.size))
-    # one coordinate at a time: (K, M) arrays, not a (K, M, 2) broadcast with its short inner loop
-    mx = (base[:, 0, None] + normal[:, 0, None] * offsets).astype(np.float32)
-    my = (base[:, 1, None] + normal[:, 1, None] * offsets).astype(np.float32)
-    prof = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
+    prof = cv2.remap(image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
     prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3).astype(np.float64)
-    deriv = np.gradient(prof, STEP_PX, axis=1)
+    deriv = np.empty_like(prof)  # numpy.gradient's central differences, one-sided at the ends
+    deriv[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2.0 * STEP_PX)
+    deriv[:, 0] = (prof[:, 1] - prof[:, 0]) / STEP_PX
+    deriv[:, -1] = (prof[:, -1] - prof[:, -2]) / STEP_PX
     return base, normal, offsets, deriv
 
 
@@ -124,11 +130,17 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
     peak = d[np.arange(len(d)), k]
     ref = median(peak)
     if noise is None:
-        noise = 1.4826 * float(np.median(np.abs(deriv - np.median(deriv, axis=1, keepdims=True))))
+        noise = noise_level(deriv)
     good = (peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
     k, base, normal, d, peak = k[good], base[good], normal[good], d[good], peak[good]
     s = subpixel_offsets(d, np.arange(len(k)), k, offsets)
     return base + normal * s[:, None], polarity * median(peak) if len(peak) else 0.0, noise
+
+
+def noise_level(deriv: np.ndarray) -> float:
+    """Robust sigma of derivative profiles ``deriv`` (K, M): 1.4826 times the median absolute
+    deviation of each profile from its own median, grey levels per px."""
+    return 1.4826 * median(np.abs(deriv - row_medians(deriv)[:, None]).ravel())
 
 
 def subpixel_offsets(d: np.ndarray, rows: np.ndarray, k: np.ndarray, offsets: np.ndarray) -> np.ndarray:

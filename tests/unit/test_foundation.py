@@ -1,5 +1,6 @@
 """Pose converters, camera_info round trip and config validation: the shared contracts."""
 
+import cv2
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -67,6 +68,17 @@ def test_undistort_inverts_project():
     pts = np.array([[0.1, 0.05, 0.5], [-0.12, 0.08, 0.45]])
     ideal = (K @ (pts / pts[:, 2:]).T).T[:, :2]
     np.testing.assert_allclose(model.undistort_pixels(model.project(pts)), ideal, atol=1e-6)
+
+
+@pytest.mark.parametrize("dist", [[-0.2, 0.1, 0.001, -0.001, 0.02], [-0.2, 0.1, 0.001, -0.001, 0.02, 0.05, -0.03, 0.01]])
+def test_project_is_opencvs_projection_to_the_last_bit(dist):
+    K = np.array([[2400.0, 0, 1032.0], [0, 2410.0, 772.0], [0, 0, 1]])
+    model = CameraModel(2064, 1544, K, np.array(dist))
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(-0.4, 0.4, 5000), rng.uniform(-0.3, 0.3, 5000), rng.uniform(0.2, 1.5, 5000)])
+    pts[:3, 2] = [0.0, -0.5, 1e-9]  # depth 0 (taken as 1 by OpenCV), behind the camera, nearly 0
+    ref, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, model.dist)
+    np.testing.assert_array_equal(model.project(pts), ref.reshape(-1, 2))
 
 
 @pytest.mark.parametrize("text, field", [
