@@ -36,10 +36,13 @@ ABSENT_RATIO = 0.25  # the other partner's strength at most this share of the pr
 
 @dataclass(frozen=True)
 class BorderEvidence:
-    """Edge evidence for both hypotheses: each partner's edge strength over the found border's."""
+    """Edge evidence for both hypotheses: each partner's edge strength over the found border's, and
+    the partners' curves (image px)."""
 
     inner_partner: float  # evidence that the ellipse is the OUTER border (its inner partner exists)
     outer_partner: float  # evidence that the ellipse is the INNER border
+    inner_curve: Ellipse
+    outer_curve: Ellipse
 
     def decide(self) -> str | None:
         """``outer``, ``inner`` or None when undecided.
@@ -99,7 +102,7 @@ def border_evidence(image: np.ndarray, camera: CameraModel, found: Refined, pose
     s_out = edge_strength(image, outer, half)
     if ref is None or s_in is None or s_out is None or ref <= 0:
         return None
-    return BorderEvidence(max(s_in, 0.0) / ref, max(s_out, 0.0) / ref)
+    return BorderEvidence(max(s_in, 0.0) / ref, max(s_out, 0.0) / ref, inner, outer)
 
 
 HOLE_RATIO = 0.3      # a hole sample is dark when below this share of the annulus at the same angle

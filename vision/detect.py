@@ -229,11 +229,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                                           f"outer partner {evidence.outer_partner:.2f})")
         return None, "cannot tell which core border was found" + ev, None
     # the other border: its concentric partner, refined too when it is there
-    partner = partner_ellipse(pose, outer_r, ratio if border == "outer" else 1.0 / ratio, camera)
-    gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0 if partner is not None else 0.0
-    if partner is None:
-        other = None
-    elif recipe.both_borders and border == "inner":  # the faint outer border, near where the inner one puts it
+    partner = evidence.inner_curve if border == "outer" else evidence.outer_curve
+    gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0
+    if recipe.both_borders and border == "inner":  # the faint outer border, near where the inner one puts it
         other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)))
     else:
         other = refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
@@ -407,11 +405,11 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             raise InputError("detect_core: axis_hint must be a finite non-zero 3-vector")
         hint = hint / np.linalg.norm(hint)
     work = WorkImage.of(img)
-    image_f = img.astype(np.float32)
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     for method in recipe.methods:
         candidates = METHODS[method](work, recipe)[:MAX_CANDIDATES]
+        image_f = work.full_float
         if not candidates:
             reasons.append(f"{method}: no candidate")
             continue

@@ -1,5 +1,9 @@
 """The working copies and the one edge extraction the edge methods (RBrown, Hough) share.
 
+The full image's float copy (what the refinement and the checks sample) is made in a background
+thread (:data:`_BACKGROUND`, one worker; NumPy's cast releases the GIL) while the caller makes the
+working copies and the candidates.
+
 The edge methods work on a copy of the image resized to 480 rows (the paper's 480p). Canny's
 thresholds are tuned until at least ``min_feat`` solid edges of ``min_edge_size_px`` appear, then
 close-by edges are joined by a binary closing and thinned by skeletonisation (scikit-image); the
@@ -8,6 +12,7 @@ skeleton is cut at its junctions into fragments. Coordinates are (u, v) px of th
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import cv2
@@ -20,6 +25,7 @@ WORK_ROWS = 480
 # Canny high thresholds tried, as percentiles of the gradient magnitude, from strict to lenient.
 _PERCENTILES = (97.0, 94.0, 90.0, 85.0, 78.0)
 _MAX_FRAGMENTS = 400
+_BACKGROUND = ThreadPoolExecutor(max_workers=1, thread_name_prefix="work-image")
 
 
 @dataclass(frozen=True)
@@ -46,21 +52,32 @@ class EdgeMap:
 
 @dataclass
 class WorkImage:
-    """A full-resolution image, its 480p working copy, a coarse copy and (lazily) the edges.
+    """A full-resolution image, its float copy, its 480p working copy, a coarse copy and (lazily)
+    the edges.
 
     The 480p copy (area-averaged, :data:`WORK_ROWS` rows) is what the edge methods work on; the
     coarse copy (area-averaged by an integer factor, at most :data:`WORK_ROWS` rows) is the
     contour method's, about five times cheaper to make (OpenCV's area resize is fast for integer
-    factors only). Both are made on first use.
+    factors only). Both are made on first use; the float copy is started in the background by
+    :meth:`of`.
     """
 
     full: np.ndarray
     _copies: dict = field(default_factory=dict)
     _edges: dict = field(default_factory=dict)
+    _float: Future | None = None
 
     @classmethod
     def of(cls, image: np.ndarray) -> "WorkImage":
-        return cls(image)
+        """The work image of ``image`` (H, W) uint8, its float copy started in the background."""
+        return cls(image, _float=_BACKGROUND.submit(image.astype, np.float32))
+
+    @property
+    def full_float(self) -> np.ndarray:
+        """The full image as float32 (H, W) (waits for the background copy)."""
+        if "float" not in self._copies:
+            self._copies["float"] = self._float.result() if self._float is not None else self.full.astype(np.float32)
+        return self._copies["float"]
 
     @property
     def scale(self) -> float:

@@ -7,6 +7,7 @@ symmetric 3x3 matrix ``[[A, B/2, D/2], [B/2, C, E/2], [D/2, E/2, F]]``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,18 +49,27 @@ class Ellipse:
 
     def points(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` points on the ellipse and their unit outward normals, each shape (n, 2), px."""
-        t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        cos_t, sin_t = _unit_circle(n)
         a, b = self.axes_px[0] / 2.0, self.axes_px[1] / 2.0
         th = np.deg2rad(self.angle_deg)
         R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        local = np.column_stack([a * np.cos(t), b * np.sin(t)])
-        nloc = np.column_stack([b * np.cos(t), a * np.sin(t)])
-        nloc /= np.linalg.norm(nloc, axis=1, keepdims=True)
+        local = np.column_stack([a * cos_t, b * sin_t])
+        nloc = np.column_stack([b * cos_t, a * sin_t])
+        nloc /= np.sqrt(nloc[:, 0] * nloc[:, 0] + nloc[:, 1] * nloc[:, 1])[:, None]
         return local @ R.T + np.asarray(self.center_px), nloc @ R.T
 
     def as_tuple(self) -> tuple[float, float, float, float, float]:
         """``(cx, cy, semi_major, semi_minor, angle_deg)`` as :func:`bench.metrics.ellipse_mismatch` takes it."""
         return (self.center_px[0], self.center_px[1], self.axes_px[0] / 2, self.axes_px[1] / 2, self.angle_deg)
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cosines and sines (n,) of ``n`` angles evenly round the circle from 0 (read-only)."""
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    cos_t, sin_t = np.cos(t), np.sin(t)
+    cos_t.flags.writeable = sin_t.flags.writeable = False
+    return cos_t, sin_t
 
 
 def perimeter(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | float:
@@ -95,23 +105,25 @@ def conic_from_ellipse(e: Ellipse) -> np.ndarray:
 
 def ellipse_from_conic(coeffs: np.ndarray) -> Ellipse | None:
     """The ellipse of a conic vector, or None when the conic is not a real, non-degenerate ellipse."""
-    A, B, C, D, E, F = np.asarray(coeffs, dtype=float)
+    c = np.asarray(coeffs, dtype=float)
+    if not np.isfinite(c).all():
+        return None
+    A, B, C, D, E, F = c  # numpy scalars: a degenerate conic overflows to inf, not to an exception
     disc = B * B - 4 * A * C
-    if not np.all(np.isfinite(coeffs)) or disc >= 0:
+    if disc >= 0:
         return None
     u0 = (2 * C * D - B * E) / disc
     v0 = (2 * A * E - B * D) / disc
     # value of the conic at the centre; the ellipse is {Q(x - x0) = -Fc} with Q the quadratic part
     Fc = A * u0 ** 2 + B * u0 * v0 + C * v0 ** 2 + D * u0 + E * v0 + F
-    Q = np.array([[A, B / 2], [B / 2, C]])
-    w, V = np.linalg.eigh(Q)
-    if Fc == 0 or np.any(-Fc / w <= 0):
+    w, V = np.linalg.eigh(np.array([[A, B / 2], [B / 2, C]]))
+    semi = -Fc / w
+    if Fc == 0 or not (semi[0] > 0 and semi[1] > 0):
         return None
-    semi = np.sqrt(-Fc / w)  # semi-axes along the eigenvectors
-    i = int(np.argmax(semi))
-    major, minor = semi[i], semi[1 - i]
+    semi = np.sqrt(semi)  # semi-axes along the eigenvectors
+    i = 0 if semi[0] >= semi[1] else 1
     angle = np.rad2deg(np.arctan2(V[1, i], V[0, i])) % 180.0
-    return Ellipse((float(u0), float(v0)), (float(2 * major), float(2 * minor)), float(angle))
+    return Ellipse((float(u0), float(v0)), (float(2 * semi[i]), float(2 * semi[1 - i])), float(angle))
 
 
 def sampson_distance(coeffs: np.ndarray, pts: np.ndarray) -> np.ndarray:

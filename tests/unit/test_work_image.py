@@ -32,3 +32,11 @@ def test_small_copy_has_work_rows_and_the_scale_maps_to_it():
     assert np.isclose(work.scale * img.shape[0], WORK_ROWS)
     small_img = _image(400, 600)
     assert WorkImage.of(small_img).small is small_img and WorkImage.of(small_img).coarse is small_img
+
+
+def test_float_copy_is_the_image_as_float32_made_in_the_background_or_on_demand():
+    img = _image()
+    for work in (WorkImage.of(img), WorkImage(img)):  # started by `of` in the background; else made on first use
+        copy = work.full_float
+        assert copy.dtype == np.float32 and np.array_equal(copy, img.astype(np.float32))
+        assert work.full_float is copy
