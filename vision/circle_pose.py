@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix
+from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix, unit_circle
 
 
 @dataclass(frozen=True)
@@ -152,8 +152,8 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, K: np.ndarray,
                      pts: np.ndarray, d_normal: np.ndarray, d_center: np.ndarray, d_radii: np.ndarray | None
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """First-order geometric distance, px, of image points ``pts`` (N, 2) to the images of the
-    concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``,
+    """First-order geometric distance, px, of image points ``pts`` (N, 3: homogeneous, ``(u, v, 1)``)
+    to the images of the concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``,
     and its Jacobian (N, P) over P parameters that move the normal by ``d_normal`` (P, 3), the
     centre by ``d_center`` (P, 3) and each point's radius by ``d_radii`` (P, N) (or None: fixed).
 
@@ -166,22 +166,21 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     """
     x, y = plane_basis(normal)
     Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
-    u = pts @ Hi[:, :2].T + Hi[:, 2]
-    r2 = radii * radii
-    D = np.column_stack([np.ones_like(r2), np.ones_like(r2), -r2])  # diag(1, 1, -r^2) per point
+    u = pts[:, :2] @ Hi[:, :2].T + Hi[:, 2]
+    D = np.ones((len(pts), 3))  # diag(1, 1, -r^2) per point
+    D[:, 2] = -(radii * radii)
     Du = D * u
     q = (Du * u).sum(axis=1)
     g = 2.0 * (Du @ Hi[:, :2])
     norm_g = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
     res = q / norm_g
-    P = np.column_stack([pts, np.ones(len(pts))])
     HiK = Hi @ K
     # per parameter, the normal's change: a = Hi K n, b = (x . dn) Hi[0] + (y . dn) Hi[1];
     # the centre's: a = -Hi K dc, b = Hi[2]
     a = np.concatenate([np.broadcast_to(HiK @ normal, d_normal.shape), -(d_center @ HiK.T)])  # (2P, 3)
     b = np.concatenate([np.outer(d_normal @ x, Hi[0]) + np.outer(d_normal @ y, Hi[1]),
                         np.broadcast_to(Hi[2], d_center.shape)])
-    s = P @ b.T  # (N, 2P): du = a s
+    s = pts @ b.T  # (N, 2P): du = a s
     Dua = Du @ a.T
     npar = len(d_normal)
     # dq = 2 (D u . du) and the change of g along it, dg = 2 (D du) Hi[:, :2], taken as g . dg (all the
@@ -289,7 +288,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
         return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
 
-    pts_all = np.concatenate([pts for pts, _ in borders])
+    pts_all = np.concatenate([np.column_stack([pts, np.ones(len(pts))]) for pts, _ in borders])  # homogeneous
     owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
     d_center = np.zeros((npar, 3))
     d_center[2:5] = np.eye(3) * z * 1e-3
@@ -333,6 +332,6 @@ def ring_points(pose: CirclePose, radii: np.ndarray, n: int) -> np.ndarray:
     """
     nrm = pose.normal
     x, y = plane_basis(nrm)
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    ring = np.outer(np.cos(t), x) + np.outer(np.sin(t), y)
+    cos_t, sin_t = unit_circle(n)
+    ring = np.outer(cos_t, x) + np.outer(sin_t, y)
     return (pose.center + np.asarray(radii, dtype=float)[:, None, None] * ring[None]).reshape(-1, 3)

@@ -140,12 +140,13 @@ def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: 
     # at a fraction of its cost
     mag = np.sqrt(gx * gx + gy * gy)
     kernel = np.ones((3, 3), np.uint8)
+    gx16, gy16 = gx.astype(np.int16), gy.astype(np.int16)
     best = None
     for pct in _PERCENTILES:
         high = float(np.percentile(mag, pct))
         if high <= 1.0:
             continue
-        canny = cv2.Canny(gx.astype(np.int16), gy.astype(np.int16), 0.4 * high, high, L2gradient=True)
+        canny = cv2.Canny(gx16, gy16, 0.4 * high, high, L2gradient=True)
         closed = cv2.morphologyEx(canny, cv2.MORPH_CLOSE, kernel)
         skel = skeletonize(closed > 0)
         frags = _fragments(skel, min_length)

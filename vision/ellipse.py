@@ -49,7 +49,7 @@ class Ellipse:
 
     def points(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` points on the ellipse and their unit outward normals, each shape (n, 2), px."""
-        cos_t, sin_t = _unit_circle(n)
+        cos_t, sin_t = unit_circle(n)
         a, b = self.axes_px[0] / 2.0, self.axes_px[1] / 2.0
         th = np.deg2rad(self.angle_deg)
         R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
@@ -64,7 +64,7 @@ class Ellipse:
 
 
 @functools.lru_cache(maxsize=16)
-def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+def unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Cosines and sines (n,) of ``n`` angles evenly round the circle from 0 (read-only)."""
     t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     cos_t, sin_t = np.cos(t), np.sin(t)

@@ -285,9 +285,9 @@ def robust_fit(pts: np.ndarray, rounds: int = 3, k: float = 3.0, floor_px: float
         d = sampson_distance(coeffs, pts)
         sigma = 1.4826 * float(median(d[keep]))
         new = d <= max(k * sigma, floor_px)
-        if new.sum() < 6:
+        if np.count_nonzero(new) < 6:
             return None
-        if np.array_equal(new, keep):
+        if (new == keep).all():
             break
         keep = new
     return e, keep

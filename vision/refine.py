@@ -120,7 +120,7 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
     if polarity is None:
         strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
         polarity = 1.0 if median(strongest) >= 0 else -1.0
-    d = deriv * polarity
+    d = deriv if polarity > 0 else -deriv
     k = np.argmax(d, axis=1)
     if outermost:
         mid = d[:, 1:-1]

@@ -21,6 +21,7 @@ def test_jacobian_matches_finite_differences():
         n = np.asarray(normal) / np.linalg.norm(normal)
         c = np.array([0.02, -0.01, 0.5])
         pts = np.vstack(_border_points(CirclePose(c, n), (0.0425, 0.0385), 50, 1.0, rng))
+        pts = np.column_stack([pts, np.ones(len(pts))])  # homogeneous
         radii = np.r_[np.full(50, 0.0425), np.full(50, 0.0385)]
         d_normal = rng.normal(size=(3, 3))
         d_normal -= np.outer(d_normal @ n, n)
