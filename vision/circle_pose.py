@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix
+from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix, unit_circle
 
 
 @dataclass(frozen=True)
@@ -152,8 +152,8 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, K: np.ndarray,
                      pts: np.ndarray, d_normal: np.ndarray, d_center: np.ndarray, d_radii: np.ndarray | None
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """First-order geometric distance, px, of image points ``pts`` (N, 2) to the images of the
-    concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``,
+    """First-order geometric distance, px, of image points ``pts`` (N, 3: homogeneous, ``(u, v, 1)``)
+    to the images of the concentric circles (centre (3,), unit normal (3,)) of radius ``radii`` (N,) m each, under ``K``,
     and its Jacobian (N, P) over P parameters that move the normal by ``d_normal`` (P, 3), the
     centre by ``d_center`` (P, 3) and each point's radius by ``d_radii`` (P, N) (or None: fixed).
 
@@ -166,33 +166,34 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     """
     x, y = plane_basis(normal)
     Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
-    u = pts @ Hi[:, :2].T + Hi[:, 2]
-    r2 = radii * radii
-    D = np.column_stack([np.ones_like(r2), np.ones_like(r2), -r2])  # diag(1, 1, -r^2) per point
+    u = pts[:, :2] @ Hi[:, :2].T + Hi[:, 2]
+    D = np.ones((len(pts), 3))  # diag(1, 1, -r^2) per point
+    D[:, 2] = -(radii * radii)
     Du = D * u
     q = (Du * u).sum(axis=1)
     g = 2.0 * (Du @ Hi[:, :2])
     norm_g = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
     res = q / norm_g
-    P = np.column_stack([pts, np.ones(len(pts))])
     HiK = Hi @ K
     # per parameter, the normal's change: a = Hi K n, b = (x . dn) Hi[0] + (y . dn) Hi[1];
     # the centre's: a = -Hi K dc, b = Hi[2]
     a = np.concatenate([np.broadcast_to(HiK @ normal, d_normal.shape), -(d_center @ HiK.T)])  # (2P, 3)
     b = np.concatenate([np.outer(d_normal @ x, Hi[0]) + np.outer(d_normal @ y, Hi[1]),
                         np.broadcast_to(Hi[2], d_center.shape)])
-    s = P @ b.T  # (N, 2P): du = a s
+    s = pts @ b.T  # (N, 2P): du = a s
     Dua = Du @ a.T
     npar = len(d_normal)
+    # dq = 2 (D u . du) and the change of g along it, dg = 2 (D du) Hi[:, :2], taken as g . dg (all the
+    # Jacobian needs of it) = 2 (s (D h . a) + (D u . a) (g . b[:2])) with h = Hi[:, :2] g
     dq = 2.0 * (s * Dua)
-    dg = 2.0 * (s.T[:, :, None] * (D @ (a[:, :, None] * Hi[None, :, :2])) + Dua.T[:, :, None] * b[:, None, :2])
+    gdg = 2.0 * (s * ((D * (g @ Hi[:, :2].T)) @ a.T) + Dua * (g @ b[:, :2].T))
     dq = dq[:, :npar] + dq[:, npar:]
-    dg = dg[:npar] + dg[npar:]  # (P, N, 2)
+    gdg = gdg[:, :npar] + gdg[:, npar:]  # (N, P)
     if d_radii is not None:
         dr2 = 2.0 * radii * d_radii  # (P, N)
         dq -= (dr2 * u[:, 2] ** 2).T
-        dg -= 2.0 * (dr2 * u[:, 2])[:, :, None] * Hi[2, :2]
-    J = dq / norm_g[:, None] - res[:, None] * np.einsum("nk,pnk->np", g, dg) / norm_g[:, None] ** 2
+        gdg -= (2.0 * dr2 * (u[:, 2] * (g @ Hi[2, :2]))).T
+    J = dq / norm_g[:, None] - res[:, None] * gdg / norm_g[:, None] ** 2
     return res, J
 
 
@@ -291,10 +292,11 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
 
     depths = [0.0] * len(borders) if depths is None else depths
-    pts_all = np.concatenate([pts for pts, _ in borders])
+    pts_all = np.concatenate([np.column_stack([pts, np.ones(len(pts))]) for pts, _ in borders])  # homogeneous
     owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
     depth = np.repeat(np.asarray(depths, dtype=float), [len(pts) for pts, _ in borders])
-    levels = np.unique(depth)
+    levels = np.unique(depth)  # each plane's points (all of them, uncopied, when there is one plane)
+    planes = [(levels[0], slice(None))] if len(levels) == 1 else [(t, depth == t) for t in levels]
     d_center = np.zeros((npar, 3))
     d_center[2:5] = np.eye(3) * z * 1e-3
     d_radii = None
@@ -310,7 +312,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         r_all = np.asarray(radii)[owner]
         parts = [_circles_sampson(c + t * n, n, r_all[at], K, pts_all[at], d_normal, d_center + t * d_normal,
                                   None if d_radii is None else d_radii[:, at])
-                 for t in levels for at in [depth == t]]
+                 for t, at in planes]
         return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
     sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][:npar]), SOFT_L1_SCALE_PX)
@@ -348,6 +350,6 @@ def ring_points(pose: CirclePose, radii: np.ndarray, n: int) -> np.ndarray:
     """
     nrm = pose.normal
     x, y = plane_basis(nrm)
-    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    ring = np.outer(np.cos(t), x) + np.outer(np.sin(t), y)
+    cos_t, sin_t = unit_circle(n)
+    ring = np.outer(cos_t, x) + np.outer(sin_t, y)
     return (pose.center + np.asarray(radii, dtype=float)[:, None, None] * ring[None]).reshape(-1, 3)
