@@ -16,8 +16,12 @@ faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by t
 only not contradicted; one refused after its two borders' fit gets further passes, each from where
 the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
 is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. The first method that leaves exactly one core, with no other core seen,
-wins. Any doubt gives ``found=False`` with the reason.
+contradict each other. When no candidate of a method passes, its candidates that reached no core
+(a dark contour cut short by the lit tube wall, an inner border that does not refine) are grown
+to the outermost strong border within a few annulus widths outside them and evaluated from there
+(strong borders only: the paper's and tags' outer border is the strongest step). The first method
+that leaves exactly one core, with no other core seen, wins. Any doubt gives ``found=False`` with
+the reason.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from vision.hough import hough_candidates
 from vision.image_io import to_mono8
 from vision.rbrown import rbrown_candidates
 from vision.recipes import Recipe
-from vision.refine import Refined, refine
+from vision.refine import Refined, ellipse_change, outermost_ellipse, refine
 from vision.tube import tube_choice
 
 __all__ = ["Ellipse", "Detection", "detect_core"]
@@ -74,6 +78,9 @@ MORE_PASSES = 4           # further passes of a faint candidate, each from the l
 MORE_PASS_WINDOW_PX = 3.0  # ... refined within this of it
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 MIN_ARC_POINTS_FIT = 40  # strong borders' points on arcs, for the fit without the scattered ones
+GROW_REACH = 3.0         # of the gap between the borders: how far out of a coreless candidate the outer
+                         # border is sought (from a dark contour cut short by the lit wall it is ~2 gaps out)
+GROW_MIN_MOVE = 0.25     # of the gap: a grown start closer than this to one already evaluated is that one again
 
 
 @dataclass(frozen=True)
@@ -377,6 +384,38 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
     return None
 
 
+def _evaluate_all(candidates: list[Ellipse], method: str, image_f: np.ndarray, camera: CameraModel,
+                  recipe: Recipe, hint: np.ndarray | None, seen: list
+                  ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
+    """:func:`evaluate_candidate` of each candidate: the accepted ones, the others' reasons and the
+    refused candidates that reached no core (added nothing to ``seen``)."""
+    accepted, why, coreless = [], [], []
+    for cand in candidates:
+        before = len(seen)
+        try:
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
+            a, reason = None, f"numerical failure ({exc})"
+        (accepted.append(a) if a is not None else why.append(reason))
+        if a is None and len(seen) == before:
+            coreless.append(cand)
+    return accepted, why, coreless
+
+
+def _grown(candidates: list[Ellipse], image_f: np.ndarray, recipe: Recipe, tried: list[Ellipse]) -> list[Ellipse]:
+    """Where the outermost strong border within :data:`GROW_REACH` gaps of each candidate lies
+    (:func:`vision.refine.outermost_ellipse`), leaving out those within :data:`GROW_MIN_MOVE` gaps of a
+    start already ``tried`` (appended to as it goes)."""
+    out = []
+    for cand in candidates:
+        gap = (1.0 - recipe.radius_ratio) * cand.axes_px[1] / 2.0
+        grown = outermost_ellipse(image_f, cand, GROW_REACH * gap)
+        if grown is not None and all(ellipse_change(grown, t) >= GROW_MIN_MOVE * gap for t in tried):
+            out.append(grown)
+            tried.append(grown)
+    return out
+
+
 def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hint: np.ndarray | None = None
                 ) -> Detection:
     """Find the one reel core in ``image`` and its pose (see the module docstring).
@@ -410,18 +449,17 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     image_f = img.astype(np.float32)
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
+    tried: list[Ellipse] = []  # every start evaluated
     for method in recipe.methods:
         candidates = METHODS[method](work, recipe)[:MAX_CANDIDATES]
         if not candidates:
             reasons.append(f"{method}: no candidate")
             continue
-        accepted, why = [], []
-        for cand in candidates:
-            try:
-                a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen)
-            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
-                a, reason = None, f"numerical failure ({exc})"
-            (accepted.append(a) if a is not None else why.append(reason))
+        accepted, why, coreless = _evaluate_all(candidates, method, image_f, camera, recipe, hint, seen)
+        tried += candidates
+        if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
+            grown = _grown(coreless, image_f, recipe, tried)
+            accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, [])[0]  # not another core
         best, reason = select_one(accepted)
         if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
             return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",

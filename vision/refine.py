@@ -4,10 +4,12 @@ Along the normals of the candidate the full-resolution image is sampled (bilinea
 step of the dominant polarity nearest the candidate is located to sub-pixel by a parabola through
 the derivative, and the ellipse is refitted robustly; twice, with a narrowing window. (A
 candidate that may lie between two borders of one polarity can take each normal's outermost
-strong step instead in the wide passes, and so settle on the outer border.) The edge
-points are then undistorted through the camera model (with lens distortion the image of a circle
-is not an ellipse) and fitted again, first by the direct fit and then by the geometric
-(orthogonal-distance) Gauss-Newton fit, whose RMS residual is the refined fit's quality.
+strong step instead in the wide passes, and so settle on the outer border; one such pass
+reaching a few annulus widths out of a candidate inside the borders is where to start for the
+outer one.) The edge points are then undistorted through the camera model (with lens distortion
+the image of a circle is not an ellipse) and fitted again, first by the direct fit and then by
+the geometric (orthogonal-distance) Gauss-Newton fit, whose RMS residual is the refined fit's
+quality.
 """
 
 from __future__ import annotations
@@ -153,7 +155,7 @@ def _pass(image: np.ndarray, e: Ellipse, width: float, polarity: float | None, n
     return fit[0], pts[fit[1]], contrast, noise
 
 
-def _moved(a: Ellipse, b: Ellipse) -> float:
+def ellipse_change(a: Ellipse, b: Ellipse) -> float:
     """Largest change of centre and semi-axes between two ellipses, px."""
     return float(max(np.hypot(*np.subtract(a.center_px, b.center_px)),
                      abs(a.axes_px[0] - b.axes_px[0]) / 2, abs(a.axes_px[1] - b.axes_px[1]) / 2))
@@ -181,18 +183,30 @@ def refine(image: np.ndarray, camera: CameraModel, candidate: Ellipse, half_widt
             return None
         new, pts, contrast, noise = step
         polarity = 1.0 if contrast >= 0 else -1.0
-        moved, e = _moved(e, new), new
+        moved, e = ellipse_change(e, new), new
         if moved <= CONVERGED_PX:
             break
     else:
         return None  # never settled: no ellipse of edges here
-    if _moved(e, candidate) > 2.5 * half_width:
+    if ellipse_change(e, candidate) > 2.5 * half_width:
         return None  # ran away from the candidate
     step = _pass(image, e, max(2.0, half_width / 3.0), polarity, noise)
-    if step is None or _moved(e, step[0]) > 2 * CONVERGED_PX:
+    if step is None or ellipse_change(e, step[0]) > 2 * CONVERGED_PX:
         return None  # not a fixed point: the edges are not where the ellipse is
     e, pts, contrast, _ = step
     return refined_from_points(e, pts, contrast, camera)
+
+
+def outermost_ellipse(image: np.ndarray, candidate: Ellipse, reach: float) -> Ellipse | None:
+    """The robust fit to each normal's outermost strong step within ``reach`` px of ``candidate`` (one
+    pass, polarity from the steps): where a candidate lying inside a border (a dark hole's contour
+    inside the core's borders) puts the outermost of them; None when no ellipse holds.
+
+    Not a refinement (the steps of one normal and the next may belong to different borders): a
+    start for :func:`refine`.
+    """
+    step = _pass(image, candidate, reach, None, None, outermost=True)
+    return None if step is None else step[0]
 
 
 def refined_from_points(e: Ellipse, pts: np.ndarray, contrast: float, camera: CameraModel) -> Refined | None:

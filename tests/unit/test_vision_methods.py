@@ -137,6 +137,33 @@ def test_outside_in_refinement_settles_on_the_outer_border_from_between_the_bord
     assert off(refine(image, MODEL, inner, 0.75 * gap, outermost=True).image, inner) < 0.5
 
 
+def test_a_candidate_inside_the_hole_is_grown_to_the_outer_border(monkeypatch):
+    # a tag core (thin annulus); the only candidate lies inside the hole, 1.5 annulus widths within the
+    # inner border (a dark contour cut short by the lit tube wall): no border refines where it is
+    import vision.detect as detect
+    from vision.detect import evaluate_candidate
+    from vision.refine import outermost_ellipse
+    truth = _view(0.75, 20.0, 0.9, (0.01, 0.02))
+    image = draw_core(truth, np.random.default_rng(5), outer=0.166, inner=0.158)
+    outer, inner = _border(truth, 0.166), _border(truth, 0.158)
+    gap = (outer.axes_px[1] - inner.axes_px[1]) / 2
+    inside = Ellipse(inner.center_px, tuple(np.subtract(inner.axes_px, 3.0 * gap)), inner.angle_deg)
+    rec, hint = builtin_recipe("tags"), truth.rotation[:, 2]
+
+    def off(a, b):
+        return max(np.hypot(*np.subtract(a.center_px, b.center_px)), *np.abs(np.subtract(a.axes_px, b.axes_px)) / 2)
+
+    grown = outermost_ellipse(image.astype(np.float32), inside, 3.0 * gap)
+    assert off(grown, outer) < 2.0  # within reach of both borders: the outermost one
+    assert evaluate_candidate(inside, "contour", image.astype(np.float32), MODEL, rec, hint)[0] is None
+    # the detection's only candidate is that one: its growth finds the core
+    monkeypatch.setitem(detect.METHODS, "contour", lambda work, recipe: [inside])
+    det = detect_core(image, dataclasses.replace(rec, methods=("contour",)), MODEL, hint)
+    assert det.found and det.method == "contour" and det.border == "outer", det.reason
+    dist, ang = _errors(truth, det)
+    assert dist < 0.003 and ang < 0.5
+
+
 def test_contour_fallback_candidates_within_a_quarter_of_the_annulus_are_one():
     from vision.contour import _same
     a = Ellipse((1000.0, 700.0), (600.0, 540.0), 30.0)  # paper: the annulus is 25 px wide at this size
