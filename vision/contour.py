@@ -9,7 +9,8 @@ allows for one of the core's borders (a shelf's lit face is a proper contour of 
 in the image (the framing puts the core's centre in view). Contour points on the image border are
 left out of the fit (a core partly out of frame).
 
-When no round gives a proper contour, the core's dark inside may have merged with a dark occluder
+When no round gives a proper contour (or, as the detection asks, when none of the proper ones is
+the core's: :func:`merged_candidates`), the core's dark inside may have merged with a dark occluder
 (a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
 the smallest hole, which cuts strips narrower than the disc and leaves the hole as it is, and each
 contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, and
@@ -117,19 +118,29 @@ def _off_border(c: np.ndarray, w: int, h: int) -> np.ndarray:
     return pts[(pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)]
 
 
+def _area_range(work: WorkImage, recipe: Recipe) -> tuple[float, float]:
+    """Contour areas (px^2 of the working copy) the recipe allows for the outer or the inner border."""
+    f = 1.0 / work.coarse_factor
+    # the inner border of an outer-border range is smaller by the radius ratio squared
+    return recipe.min_contour_area_px2 * f * f * recipe.radius_ratio ** 2, recipe.max_contour_area_px2 * f * f
+
+
+def _threshold(img: np.ndarray) -> tuple[np.ndarray, tuple]:
+    """Otsu's dark pixels of ``img`` (255) and their contours."""
+    _, binary = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY_INV + cv2.THRESH_OTSU)
+    return binary, cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]
+
+
 def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
-    """Ellipses of proper dark contours (else of trimmed ones and arcs), full-resolution px, each of a
-    shape the recipe allows for the outer or the inner border (empty when none)."""
+    """Ellipses of proper dark contours (else of trimmed ones and arcs, :func:`merged_candidates`),
+    full-resolution px, each of a shape the recipe allows for the outer or the inner border (empty
+    when none)."""
     f = 1.0 / work.coarse_factor
     small = work.coarse
     h, w = small.shape
-    lo, hi = recipe.min_contour_area_px2 * f * f, recipe.max_contour_area_px2 * f * f
-    # the inner border of an outer-border range is smaller by the radius ratio squared
-    lo *= recipe.radius_ratio ** 2
+    lo, hi = _area_range(work, recipe)
     for sigma in BLUR_SIGMAS:
-        img = small if sigma == 0 else cv2.GaussianBlur(small, (0, 0), sigma)
-        level, binary = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY_INV + cv2.THRESH_OTSU)
-        contours, _ = cv2.findContours(binary, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+        binary, contours = _threshold(small if sigma == 0 else cv2.GaussianBlur(small, (0, 0), sigma))
         found = []
         for c in contours:
             if len(c) < 20:
@@ -150,8 +161,23 @@ def contour_candidates(work: WorkImage, recipe: Recipe) -> list[Ellipse]:
         if found:
             return found
         if sigma == 0:
-            first_binary, unopened = binary, contours
-    # no proper contour: the dark inside merged with an occluder or the background (module docstring)
+            first = (binary, contours)
+    return merged_candidates(work, recipe, first)
+
+
+def merged_candidates(work: WorkImage, recipe: Recipe, first: tuple | None = None) -> list[Ellipse]:
+    """Ellipses of the trimmed fits and arcs of the dark contours (module docstring): the core's dark
+    inside merged with an occluder or the background, full-resolution px, each of a shape the recipe
+    allows for the outer or the inner border (empty when none).
+
+    ``first`` is the unblurred round's threshold image and contours when already made. The detection
+    also asks for these when the proper contours (:func:`contour_candidates`) were none of the core's:
+    a neighbour's face may be a proper contour while the core's own merged with a post.
+    """
+    f = 1.0 / work.coarse_factor
+    h, w = work.coarse.shape
+    lo, hi = _area_range(work, recipe)
+    first_binary, unopened = _threshold(work.coarse) if first is None else first
     hole_semi_minor = recipe.min_major_axis_px * recipe.radius_ratio * recipe.min_aspect_ratio / 2.0 * f
     r = max(1, int(OPEN_SHARE * hole_semi_minor))
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))

@@ -16,10 +16,12 @@ faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by t
 only not contradicted; one refused after its two borders' fit gets further passes, each from where
 the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
 is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. When no candidate of a method passes, its candidates that reached no core
-(a dark contour cut short by the lit tube wall, an inner border that does not refine) are grown
-to the outermost strong border within a few annulus widths outside them and evaluated from there
-(strong borders only: the paper's and tags' outer border is the strongest step). The first method
+contradict each other. When no candidate of the contour method passes, its contours merged with
+an occluder are looked at too (a neighbour's face may have been the only proper contour). When
+no candidate of a method passes, those that reached no core (a dark contour cut short by the lit
+tube wall, an inner border that does not refine) are grown to the outermost strong border within
+a few annulus widths outside them and evaluated from there (strong borders only: the paper's and
+tags' outer border is the strongest step). The first method
 that leaves exactly one core, with no other core seen, wins. Any doubt gives ``found=False`` with
 the reason.
 """
@@ -39,7 +41,7 @@ from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reas
                            clear_of_wall, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_poses, fit_concentric, mean_pose,
                                 pose_spread, separation)
-from vision.contour import contour_candidates
+from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
@@ -56,6 +58,9 @@ from vision.tube import tube_choice
 __all__ = ["Ellipse", "Detection", "detect_core"]
 
 METHODS = {"contour": contour_candidates, "rbrown": rbrown_candidates, "hough": hough_candidates}
+# a method's further candidates, evaluated when none of its first ones passes: the contours merged with
+# an occluder, when a proper contour (a neighbour's face) kept the contour method from looking at them
+SECOND_LOOK = {"contour": merged_candidates}
 MAX_CANDIDATES = 4        # per method, in the method's order of preference
 # Two solutions this close (a near-frontal view) are averaged: the bisector is off by the true tilt,
 # which noise can only make look larger than it is, so the bisector is within ~1.5 deg of the truth.
@@ -402,18 +407,26 @@ def _evaluate_all(candidates: list[Ellipse], method: str, image_f: np.ndarray, c
     return accepted, why, coreless
 
 
+def _untried(starts: list[Ellipse], recipe: Recipe, tried: list[Ellipse]) -> list[Ellipse]:
+    """The ``starts`` farther than :data:`GROW_MIN_MOVE` gaps from every one already ``tried``
+    (appended to as it goes): a start that close refines as that one did."""
+    out = []
+    for e in starts:
+        gap = (1.0 - recipe.radius_ratio) * e.axes_px[1] / 2.0
+        if all(ellipse_change(e, t) >= GROW_MIN_MOVE * gap for t in tried):
+            out.append(e)
+            tried.append(e)
+    return out
+
+
 def _grown(candidates: list[Ellipse], image_f: np.ndarray, recipe: Recipe, tried: list[Ellipse]) -> list[Ellipse]:
     """Where the outermost strong border within :data:`GROW_REACH` gaps of each candidate lies
-    (:func:`vision.refine.outermost_ellipse`), leaving out those within :data:`GROW_MIN_MOVE` gaps of a
-    start already ``tried`` (appended to as it goes)."""
-    out = []
+    (:func:`vision.refine.outermost_ellipse`), of those not yet ``tried`` (:func:`_untried`)."""
+    grown = []
     for cand in candidates:
-        gap = (1.0 - recipe.radius_ratio) * cand.axes_px[1] / 2.0
-        grown = outermost_ellipse(image_f, cand, GROW_REACH * gap)
-        if grown is not None and all(ellipse_change(grown, t) >= GROW_MIN_MOVE * gap for t in tried):
-            out.append(grown)
-            tried.append(grown)
-    return out
+        g = outermost_ellipse(image_f, cand, GROW_REACH * (1.0 - recipe.radius_ratio) * cand.axes_px[1] / 2.0)
+        grown += [] if g is None else _untried([g], recipe, tried)
+    return grown
 
 
 def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hint: np.ndarray | None = None
@@ -457,6 +470,10 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             continue
         accepted, why, coreless = _evaluate_all(candidates, method, image_f, camera, recipe, hint, seen)
         tried += candidates
+        if not accepted and method in SECOND_LOOK:
+            more = _untried(SECOND_LOOK[method](work, recipe), recipe, tried)[:MAX_CANDIDATES]
+            accepted, why_more, coreless_more = _evaluate_all(more, method, image_f, camera, recipe, hint, seen)
+            why, coreless = why + why_more, coreless + coreless_more
         if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
             grown = _grown(coreless, image_f, recipe, tried)
             accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, [])[0]  # not another core

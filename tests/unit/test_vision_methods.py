@@ -164,6 +164,30 @@ def test_a_candidate_inside_the_hole_is_grown_to_the_outer_border(monkeypatch):
     assert dist < 0.003 and ang < 0.5
 
 
+def test_contours_merged_with_a_post_are_looked_at_when_the_proper_ones_are_no_core():
+    # a dark post across the core merges its hole with the image border, and a dark face of no core
+    # elsewhere is a proper contour: the contour method gives that alone, the detection then its merged ones
+    from vision.contour import merged_candidates
+    truth = _view(0.6, 15.0, 0.4, (0.06, 0.0))
+    image = draw_core(truth, np.random.default_rng(7))
+    outer = _border(truth, 0.085)
+    cx = int(outer.center_px[0])
+    image[:, cx + 60: cx + 160] = 14
+    cv2.ellipse(image, (420, 770), (210, 185), 10, 0, 360, 14, -1)
+    rec = dataclasses.replace(builtin_recipe("paper"), methods=("contour",))
+
+    def off(a, b):
+        return max(np.hypot(*np.subtract(a.center_px, b.center_px)), *np.abs(np.subtract(a.axes_px, b.axes_px)) / 2)
+
+    proper = contour_candidates(WorkImage.of(image), rec)
+    assert len(proper) == 1 and off(proper[0], outer) > 500
+    assert min(off(c, outer) for c in merged_candidates(WorkImage.of(image), rec)) < 10
+    det = detect_core(image, rec, MODEL, truth.rotation[:, 2])
+    assert det.found and det.method == "contour", det.reason
+    dist, ang = _errors(truth, det)
+    assert dist < 0.003 and ang < 0.5
+
+
 def test_contour_fallback_candidates_within_a_quarter_of_the_annulus_are_one():
     from vision.contour import _same
     a = Ellipse((1000.0, 700.0), (600.0, 540.0), 30.0)  # paper: the annulus is 25 px wide at this size
