@@ -4,15 +4,15 @@ The recipe's methods are tried in order (paper and tag reels: contour, RBrown, H
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy; when the
 Hough's pairs give no candidate, a centre vote for borders shaped by the axis hint does
 (:mod:`vision.hint_hough`: borders shown on half their perimeter), and a faint border's pose from
-such a candidate must be confirmed by the tube's far end (or pinned by its rim). Every candidate of a method is refined at
-full resolution (undistorted sub-pixel edge points), its border (outer or inner) identified by its
-concentric partner, the other border refined too, the circle pose solved (closed form, then fitted
-to both borders at once; a faint outer border, as the envelope's, refined by :mod:`vision.faint` and
-fitted with its radius free, the inner one only where it is clear of the lit tube wall, or, where
-the tube's far end shows clearly, with the far rim's points instead of the outer border's, the
-tube's length pinning the axis) and gated: recipe ranges, fit, pose uncertainty, axis against the
-hint, the dark hole inside the inner border, an evenly lit annulus (strictly for faint outer
-borders), the winding's look and, for faint outer borders, the tube's far end
+such a candidate must be confirmed by the tube's far end (or pinned by its rim). Every candidate of
+a method is refined at full resolution (undistorted sub-pixel edge points), its border (outer or
+inner) identified by its concentric partner, the other border refined too, the circle pose solved
+(closed form, then fitted to both borders at once; a faint outer border, as the envelope's, refined
+by :mod:`vision.faint` and fitted with its radius free, the inner one only where it is clear of the
+lit tube wall, or, where the tube's far end shows clearly, with the far rim's points instead of the
+outer border's, the tube's length pinning the axis) and gated: recipe ranges, fit, pose uncertainty,
+axis against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
+faint outer borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`; unless its rim pinned the pose); for strong borders also the pose's footing:
 it must not rest on scattered edge points off the borders' arcs, and the outer border's own axis
 must agree with the two borders'. A faint border's candidate that does not settle under the
@@ -20,8 +20,14 @@ refinement is refined as the faint partner is (:mod:`vision.faint`), and then it
 confirmed by the far end, not only not contradicted; one refused after its two borders' fit gets
 further passes, each from where the last fit puts the inner border, in a narrow window. Which of the
 two pose solutions is real is told by the axis hint and by the inside of the core's tube
-(:mod:`vision.tube`), which must not contradict each other. The first method that leaves exactly one
-core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason.
+(:mod:`vision.tube`), which must not contradict each other. When no candidate of the contour method
+passes, its contours merged with an occluder are looked at too (a neighbour's face may have been the
+only proper contour). When no candidate of a method passes, those that reached no core (a dark
+contour cut short by the lit tube wall, an inner border that does not refine) are grown to the
+outermost strong border within a few annulus widths outside them and evaluated from there (strong
+borders only: the paper's and tags' outer border is the strongest step). The first method that
+leaves exactly one core, with no other core seen, wins. Any doubt gives ``found=False`` with the
+reason.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reas
                            clear_of_wall, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_poses, fit_concentric, mean_pose,
                                 on_plane, pose_spread, separation)
-from vision.contour import contour_candidates
+from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
@@ -51,12 +57,15 @@ from vision.hough import hough_candidates
 from vision.image_io import to_mono8
 from vision.rbrown import rbrown_candidates
 from vision.recipes import Recipe
-from vision.refine import Refined, refine
+from vision.refine import Refined, ellipse_change, outermost_ellipse, refine
 from vision.tube import tube_choice
 
 __all__ = ["Ellipse", "Detection", "detect_core"]
 
 METHODS = {"contour": contour_candidates, "rbrown": rbrown_candidates, "hough": hough_candidates}
+# a method's further candidates, evaluated when none of its first ones passes: the contours merged with
+# an occluder, when a proper contour (a neighbour's face) kept the contour method from looking at them
+SECOND_LOOK = {"contour": merged_candidates}
 MAX_CANDIDATES = 4        # per method, in the method's order of preference
 # Two solutions this close (a near-frontal view) are averaged: the bisector is off by the true tilt,
 # which noise can only make look larger than it is, so the bisector is within ~1.5 deg of the truth.
@@ -79,6 +88,9 @@ MORE_PASSES = 4           # further passes of a faint candidate, each from the l
 MORE_PASS_WINDOW_PX = 3.0  # ... refined within this of it
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 MIN_ARC_POINTS_FIT = 40  # strong borders' points on arcs, for the fit without the scattered ones
+GROW_REACH = 3.0         # of the gap between the borders: how far out of a coreless candidate the outer
+                         # border is sought (from a dark contour cut short by the lit wall it is ~2 gaps out)
+GROW_MIN_MOVE = 0.25     # of the gap: a grown start closer than this to one already evaluated is that one again
 
 
 @dataclass(frozen=True)
@@ -430,19 +442,26 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
     return None
 
 
-def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray,
-                        camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list
-                        ) -> Detection | str:
+def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, work: WorkImage,
+                        camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list,
+                        tried: list[Ellipse]) -> Detection | str:
     """The detection one method's candidates settle (found, or a doubt no other method can remove:
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
-    ``elapsed_s`` of the detection is left 0 for the caller."""
-    accepted, why = [], []
-    for cand in candidates:
-        try:
-            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
-            a, reason = None, f"numerical failure ({exc})"
-        (accepted.append(a) if a is not None else why.append(reason))
+
+    When none passes, the method's further candidates (:data:`SECOND_LOOK`) are evaluated and, for
+    strong borders, the coreless ones grown outwards (:func:`_grown`); ``tried`` (every start
+    evaluated) is appended to. ``elapsed_s`` of the detection is left 0 for the caller.
+    """
+    image_f = work.full_float
+    accepted, why, coreless = _evaluate_all(candidates, method, shaped, image_f, camera, recipe, hint, seen)
+    tried += candidates
+    if not accepted and method in SECOND_LOOK:
+        more = _untried(SECOND_LOOK[method](work, recipe), recipe, tried)[:MAX_CANDIDATES]
+        accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen)
+        why, coreless = why + why_more, coreless + coreless_more
+    if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
+        grown = _grown(coreless, image_f, recipe, tried)
+        accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, [])[0]  # not another core
     best, reason = select_one(accepted)
     if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
         return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
@@ -455,6 +474,46 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, im
         return Detection(False, f"{method}: {next(w for w in why if w.startswith(AMBIGUOUS))}", None, None,
                          None, None, 0.0)
     return why[0] if why else reason
+
+
+def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,
+                  recipe: Recipe, hint: np.ndarray | None, seen: list
+                  ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
+    """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint): the accepted ones, the
+    others' reasons and the refused candidates that reached no core (added nothing to ``seen``)."""
+    accepted, why, coreless = [], [], []
+    for cand in candidates:
+        before = len(seen)
+        try:
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
+            a, reason = None, f"numerical failure ({exc})"
+        (accepted.append(a) if a is not None else why.append(reason))
+        if a is None and len(seen) == before:
+            coreless.append(cand)
+    return accepted, why, coreless
+
+
+def _untried(starts: list[Ellipse], recipe: Recipe, tried: list[Ellipse]) -> list[Ellipse]:
+    """The ``starts`` farther than :data:`GROW_MIN_MOVE` gaps from every one already ``tried``
+    (appended to as it goes): a start that close refines as that one did."""
+    out = []
+    for e in starts:
+        gap = (1.0 - recipe.radius_ratio) * e.axes_px[1] / 2.0
+        if all(ellipse_change(e, t) >= GROW_MIN_MOVE * gap for t in tried):
+            out.append(e)
+            tried.append(e)
+    return out
+
+
+def _grown(candidates: list[Ellipse], image_f: np.ndarray, recipe: Recipe, tried: list[Ellipse]) -> list[Ellipse]:
+    """Where the outermost strong border within :data:`GROW_REACH` gaps of each candidate lies
+    (:func:`vision.refine.outermost_ellipse`), of those not yet ``tried`` (:func:`_untried`)."""
+    grown = []
+    for cand in candidates:
+        g = outermost_ellipse(image_f, cand, GROW_REACH * (1.0 - recipe.radius_ratio) * cand.axes_px[1] / 2.0)
+        grown += [] if g is None else _untried([g], recipe, tried)
+    return grown
 
 
 def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hint: np.ndarray | None = None
@@ -489,6 +548,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     work = WorkImage.of(img)
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
+    tried: list[Ellipse] = []  # every start evaluated
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
         if method == "hough" and hint is not None:  # then the borders shaped by the hint, found by their centre
@@ -498,7 +558,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             candidates = find(work, recipe)[:MAX_CANDIDATES]
             if not candidates:
                 continue
-            outcome = _candidates_outcome(candidates, method, shaped, work.full_float, camera, recipe, hint, seen)
+            outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried)
             if isinstance(outcome, Detection):
                 return replace(outcome, elapsed_s=time.perf_counter() - t0)
             first_why = first_why or outcome
