@@ -4,6 +4,7 @@ import numpy as np
 
 from fakes.camera import true_camera_model
 from tests.integration.test_more_passes import _bench_view
+import vision.detect as detect
 from vision.detect import detect_core, evaluate_candidate
 from vision.edges import WorkImage
 from vision.hint_hough import hinted_candidates
@@ -27,10 +28,12 @@ def test_a_core_whose_borders_no_point_pair_gives_is_found_by_the_hint_shaped_vo
     assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.005
 
 
-def test_a_faint_border_pose_from_a_hint_shaped_candidate_needs_the_far_end_to_confirm_it():
+def test_a_faint_border_pose_from_a_hint_shaped_candidate_needs_the_far_end_to_confirm_it(monkeypatch):
     # the candidate is within 2 px of the inner border, but its refinement settles 3 deg off
     # (the lit tube wall's edge taken for part of the border): not contradicted by the far end,
-    # yet not confirmed by it either
+    # yet not confirmed by it either. (With the far rim's points found, they pin the pose within
+    # 0.3 deg here: left out, this is a view whose far end is too dim for them.)
+    monkeypatch.setattr(detect, "far_rim_points", lambda *args: None)
     image, truth, hint = _bench_view(71)
     recipe = builtin_recipe("envelope")
     cand = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[0]
