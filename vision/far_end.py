@@ -133,7 +133,6 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     return None
 
 
-
 SEARCH_WINDOWS_PX = (30.0, 15.0, 8.0, 8.0, 8.0)  # the far rim search's half-widths, pass by pass
 TILT_STEP = np.deg2rad(0.2)     # for the far rim's offsets' derivative by the axis
 MIN_STRENGTH_REL = 0.3          # of the 80th percentile step: weaker steps do not count
