@@ -12,9 +12,10 @@ about its image's semi-major axis over the cosine of its ray's angle to the hint
 its radially facing points cover most; a peak covering enough of a circle gets its circle fitted
 (least squares) to the points on it that are clear of the lit tube wall (beside the wall the
 dark inside's outline is the wall's far edge, inside the border), and becomes the image ellipse
-(distorted px) of that circle. The vote needs no particular part of a border, so a border hidden
-on half its perimeter (the envelope's inner border beside the lit tube wall) still has its
-centre. The hint only shapes the start: the candidate is refined on the image like any other.
+(distorted px) of that circle, followed by its concentric partner as the outer border. The vote
+needs no particular part of a border, so a border hidden on half its perimeter (the envelope's
+inner border beside the lit tube wall) still has its centre. The hint only shapes the start: the
+candidate is refined on the image like any other.
 """
 
 from __future__ import annotations
@@ -149,7 +150,8 @@ def _clear_circle(q: np.ndarray, normal: np.ndarray, ideal: np.ndarray, centre: 
 
 def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint: np.ndarray) -> list[Ellipse]:
     """Ellipses (full-resolution, distorted px) of the circles of the hint's plane that the edge
-    points' centre vote finds (see the module docstring), most covered first."""
+    points' centre vote finds (see the module docstring), most covered first, each followed by its
+    concentric partner as the outer border (a start on the other border, refined its own way)."""
     f = work.scale
     edges = work.edges(recipe)
     pts, tan = edges.points, edges.tangent
@@ -197,9 +199,12 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
         if circle is None:
             continue
         centre, rho = circle
-        # the circle in the turned view at depth 1: its centre's ray and radius there
-        e = partner_ellipse(CirclePose(R.T @ _ray(centre, fv, pp), hint), rho / fv, 1.0, camera)
-        if e is not None and border_shape_reason(e, recipe) is None:
-            found.append((coverage, e))
-    found.sort(key=lambda c: -c[0])
-    return [e for _, e in found]
+        # the circle in the turned view at depth 1 (its centre's ray and radius there), and its
+        # concentric partner taken as the outer border (the dark hole's border is the one that shows)
+        face = CirclePose(R.T @ _ray(centre, fv, pp), hint)
+        for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio)):
+            e = partner_ellipse(face, rho / fv, ratio, camera)
+            if e is not None and border_shape_reason(e, recipe) is None:
+                found.append((-coverage, rank, e))
+    found.sort(key=lambda c: c[:2])
+    return [e for _, _, e in found]
