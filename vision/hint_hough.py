@@ -40,6 +40,7 @@ MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover
 CENTRE_SEARCH_PX = 4    # a peak's circle centred within this of it (px of the turned view)
 INLIER_PX = 1.5         # a circle's points (its least-squares fit's) within this of it, px of the turned view
 MIN_FIT_POINTS = 20     # points of a circle's least-squares fit
+OBLIQUE_MARGIN = 0.8     # of the recipe's smallest aspect ratio: the most oblique ray (cosine to the hint) kept
 RADIUS_MARGIN = 0.9      # the size range widened by this factor (the mapped radius vs the image's semi-axes)
 
 
@@ -166,6 +167,13 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
     step = np.column_stack([np.cos(tan), np.sin(tan)])
     R, H = hinted_view(camera, hint, f)
     ideal = camera.undistort_pixels(full)
+    # a border's image is about as elongated as the cosine of its ray's angle to its normal: points
+    # seen much more obliquely than the recipe's aspect ratios allow are on no core
+    rays = np.column_stack([ideal, np.ones(len(ideal))]) @ np.linalg.inv(camera.K).T
+    seen = rays @ hint >= OBLIQUE_MARGIN * recipe.min_aspect_ratio * np.linalg.norm(rays, axis=1)
+    if seen.sum() < 20:
+        return []
+    full, step, ideal = full[seen], step[seen], ideal[seen]
     q = _map(H, ideal)
     t = _map(H, camera.undistort_pixels(full + step)) - q
     normal = np.column_stack([-t[:, 1], t[:, 0]]) / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]

@@ -216,3 +216,10 @@ def test_hint_vote_finds_a_half_hidden_border_that_the_pair_hough_misses():
     assert all(off(c) > 6.0 for c in hough_candidates(WorkImage.of(image), recipe))  # no pair holds both ends
     cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)
     assert cands and off(cands[0]) < 4.0
+
+
+def test_hint_vote_takes_no_votes_from_views_more_oblique_than_the_recipe_allows(scene):
+    # a hint 75 deg off the view: every ray is far more oblique to it than an aspect ratio of 0.7 allows
+    _, image = scene
+    hint = np.array([np.sin(np.deg2rad(75.0)), 0.0, np.cos(np.deg2rad(75.0))])
+    assert hinted_candidates(WorkImage.of(image), builtin_recipe("envelope"), MODEL, hint) == []
