@@ -2,25 +2,25 @@
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy; when the
-Hough's pairs give no candidate, a centre vote for borders shaped by the axis hint does
-(:mod:`vision.hint_hough`: borders shown on half their perimeter), and a faint border's pose from
-such a candidate must be confirmed by the tube's far end. Every
-candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
+Hough's pairs give no candidate for faint borders (the envelope's) or all theirs are refused, a
+centre vote for borders shaped by the axis hint does (:mod:`vision.hint_hough`: borders shown on
+half their perimeter), and the pose from such a candidate must be confirmed by the tube's far end.
+Every candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
 border (outer or inner) identified by its concentric partner, the other border refined too, the
-circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
-the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
-only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
-against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
-faint outer borders), the winding's look and, for faint outer borders, the tube's far end
+circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as the
+envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one only where
+it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis against the
+hint, the dark hole inside the inner border, an evenly lit annulus (strictly for faint outer
+borders), the winding's look and, for faint outer borders, the tube's far end
 (:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
-edge points off the borders' arcs, and the outer border's own axis must agree with the two
-borders'. A faint border's candidate that does not settle under the refinement is refined as the
-faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not
-only not contradicted; one refused after its two borders' fit gets further passes, each from where
-the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
-is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. The first method that leaves exactly one core, with no other core seen,
-wins. Any doubt gives ``found=False`` with the reason.
+edge points off the borders' arcs, and the outer border's own axis must agree with the two borders'.
+A faint border's candidate that does not settle under the refinement is refined as the faint partner
+is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only not
+contradicted; one refused after its two borders' fit gets further passes, each from where the last
+fit puts the inner border, in a narrow window. Which of the two pose solutions is real is told by
+the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict
+each other. The first method that leaves exactly one core, with no other core seen, wins. Any doubt
+gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
@@ -449,8 +449,8 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
-        if method == "hough" and hint is not None:  # then the borders shaped by the hint, found by their centre
-            finders.append((lambda w, r: hinted_candidates(w, r, camera, hint), True))
+        if method == "hough" and hint is not None and recipe.both_borders:  # then the faint borders shaped
+            finders.append((lambda w, r: hinted_candidates(w, r, camera, hint), True))  # by the hint
         first_why = None
         for find, shaped in finders:
             candidates = find(work, recipe)[:MAX_CANDIDATES]
