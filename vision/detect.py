@@ -86,6 +86,7 @@ OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the out
                          # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
 MORE_PASSES = 4           # further passes of a faint candidate, each from the last two-border fit's inner border ...
 MORE_PASS_WINDOW_PX = 3.0  # ... refined within this of it
+SAME_START_PX = 0.1       # a further pass from within this of one already made is that one again
 MIN_CLEAR_POINTS = 40    # inner-border points clear of the lit tube wall, for the two borders' fit
 MIN_ARC_POINTS_FIT = 40  # strong borders' points on arcs, for the fit without the scattered ones
 GROW_REACH = 3.0         # of the gap between the borders: how far out of a coreless candidate the outer
@@ -171,8 +172,8 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
 
 
 def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel,
-                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None, shaped: bool = False
-                       ) -> tuple[Accepted | None, str]:
+                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None, shaped: bool = False,
+                       passes: list | None = None) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
     A candidate that does not refine where it is may lie between the two borders (a coarse
@@ -193,7 +194,10 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     :data:`MORE_PASSES` times: a candidate a few px off lets the first refinement's window reach
     the lit tube wall's edge beside the inner border and take it for the border, and each fit
     (which uses only the border's part clear of the wall) starts the next one closer. Each pass
-    must pass every check itself; when none does, the first pass's reason stands.
+    must pass every check itself; when none does, the first pass's reason stands. One refused for
+    its winding (the reel type) gets none: a pass on the same core cannot change that. ``passes``
+    (a view's further passes' starts, appended to) ends the passes at a start within
+    :data:`SAME_START_PX` of one already made: other candidates' passes often meet on one border.
 
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
@@ -204,13 +208,23 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
         start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
-        if start is None:
+        if start is None or (passes is not None and any(_same_start(start, p) for p in passes)):
             break
+        if passes is not None:
+            passes.append(start)
         again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
                                           shaped)
         if again is not None:
             return again, why_again
     return accepted, why
+
+
+def _same_start(a: Ellipse, b: Ellipse) -> bool:
+    """Whether two starts lie within :data:`SAME_START_PX` of each other (centre, semi-axes and the
+    turn of the axes as far as it moves the curve)."""
+    turn = np.deg2rad(abs((a.angle_deg - b.angle_deg + 90.0) % 180.0 - 90.0))
+    return (ellipse_change(a, b) <= SAME_START_PX
+            and (a.axes_px[0] - a.axes_px[1]) / 2.0 * np.sin(turn) <= SAME_START_PX)
 
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
@@ -304,9 +318,12 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
         why = annulus_reason(image_f, camera, pose, outer_r, ratio,
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)
-    why = why or winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
-                                recipe.winding_ratio_max)
-    if not why and recipe.both_borders and not pinned:  # the faint border's pose, checked through the tube's
+    if why:
+        return None, why, faint_fit
+    why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max)
+    if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
+        return None, why, None
+    if recipe.both_borders and not pinned:  # the faint border's pose, checked through the tube's length
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                              UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
     if why:
@@ -444,24 +461,26 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
 
 def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, work: WorkImage,
                         camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list,
-                        tried: list[Ellipse]) -> Detection | str:
+                        tried: list[Ellipse], passes: list[Ellipse]) -> Detection | str:
     """The detection one method's candidates settle (found, or a doubt no other method can remove:
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
 
     When none passes, the method's further candidates (:data:`SECOND_LOOK`) are evaluated and, for
     strong borders, the coreless ones grown outwards (:func:`_grown`); ``tried`` (every start
-    evaluated) is appended to. ``elapsed_s`` of the detection is left 0 for the caller.
+    evaluated) and ``passes`` (every further pass's start, :func:`evaluate_candidate`) are appended
+    to. ``elapsed_s`` of the detection is left 0 for the caller.
     """
     image_f = work.full_float
-    accepted, why, coreless = _evaluate_all(candidates, method, shaped, image_f, camera, recipe, hint, seen)
+    accepted, why, coreless = _evaluate_all(candidates, method, shaped, image_f, camera, recipe, hint, seen, passes)
     tried += candidates
     if not accepted and method in SECOND_LOOK:
         more = _untried(SECOND_LOOK[method](work, recipe), recipe, tried)[:MAX_CANDIDATES]
-        accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen)
+        accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen,
+                                                          passes)
         why, coreless = why + why_more, coreless + coreless_more
     if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
         grown = _grown(coreless, image_f, recipe, tried)
-        accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, [])[0]  # not another core
+        accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, [], passes)[0]  # no other core
     best, reason = select_one(accepted)
     if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
         return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
@@ -477,7 +496,7 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,
-                  recipe: Recipe, hint: np.ndarray | None, seen: list
+                  recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[Ellipse]
                   ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
     """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint): the accepted ones, the
     others' reasons and the refused candidates that reached no core (added nothing to ``seen``)."""
@@ -485,7 +504,7 @@ def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f:
     for cand in candidates:
         before = len(seen)
         try:
-            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped)
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped, passes)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
             a, reason = None, f"numerical failure ({exc})"
         (accepted.append(a) if a is not None else why.append(reason))
@@ -549,6 +568,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     tried: list[Ellipse] = []  # every start evaluated
+    passes: list[Ellipse] = []  # every further pass's start
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
         if method == "hough" and hint is not None and recipe.both_borders:  # then the faint borders shaped
@@ -558,7 +578,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             candidates = find(work, recipe)[:MAX_CANDIDATES]
             if not candidates:
                 continue
-            outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried)
+            outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried, passes)
             if isinstance(outcome, Detection):
                 return replace(outcome, elapsed_s=time.perf_counter() - t0)
             first_why = first_why or outcome

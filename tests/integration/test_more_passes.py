@@ -7,6 +7,7 @@ from bench.views import make_view, occluders_for
 from fakes.camera import true_camera_model
 from fakes.render import render
 from motion.pose import se3_from_ur
+import vision.detect as detect
 from vision.detect import METHODS, MAX_CANDIDATES, _evaluate, detect_core
 from vision.edges import WorkImage
 from vision.recipes import builtin_recipe
@@ -39,3 +40,35 @@ def test_a_candidate_refused_at_first_is_found_by_a_further_pass(seed, index):
     for cand in METHODS[det.method](work, recipe)[:MAX_CANDIDATES]:
         accepted, why, _ = _evaluate(cand, det.method, image_f, MODEL, recipe, hint, [])
         assert accepted is None and why
+
+
+def test_further_passes_end_where_another_candidates_passes_met(monkeypatch):
+    """The passes' starts of a view are shared: a second candidate whose passes reach a start already
+    made stops there (the same start refines as it did)."""
+    image, truth, hint = _bench_view(110, 8)
+    recipe = builtin_recipe("envelope")
+    image_f = image.astype(np.float32)
+    cand = METHODS["hough"](WorkImage.of(image), recipe)[0]
+    calls = []
+    real = detect._evaluate
+    monkeypatch.setattr(detect, "_evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    passes = []
+    first = detect.evaluate_candidate(cand, "hough", image_f, MODEL, recipe, hint, [], passes=passes)
+    alone = len(calls)
+    again = detect.evaluate_candidate(cand, "hough", image_f, MODEL, recipe, hint, [], passes=passes)
+    assert alone > 1 and passes  # further passes were made, and their starts kept
+    assert len(calls) - alone == 1  # the same candidate again: its first pass only
+    assert first[0] is not None and again[0] is None  # found by a further pass, which is not made twice
+
+
+def test_a_candidate_refused_for_its_winding_gets_no_further_pass(monkeypatch):
+    """Another reel type's winding round the core stays so on every pass of the same core."""
+    image, truth, hint = _bench_view(44, 15)
+    recipe = builtin_recipe("envelope")
+    cand = METHODS["hough"](WorkImage.of(image), recipe)[0]
+    calls = []
+    real = detect._evaluate
+    monkeypatch.setattr(detect, "_evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    accepted, why = detect.evaluate_candidate(cand, "hough", image.astype(np.float32), MODEL, recipe, hint, [])
+    assert accepted is None and "winding" in why
+    assert len(calls) == 1
