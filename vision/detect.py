@@ -2,28 +2,28 @@
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy. Every
-candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
-border (outer or inner) identified by its concentric partner, the other border refined too, the
-circle pose solved (closed form, then fitted to both borders at once; a faint outer border, as
-the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one
-only where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
-against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for
-faint outer borders), the winding's look and, for faint outer borders, the tube's far end
-(:mod:`vision.far_end`); for strong borders also the pose's footing: it must not rest on scattered
-edge points off the borders' arcs, and the outer border's own axis must agree with the two
-borders'. A faint border's candidate that does not settle under the refinement is refined as the
-faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not
-only not contradicted; one refused after its two borders' fit gets further passes, each from where
-the last fit puts the inner border, in a narrow window. Which of the two pose solutions is real
-is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. When no candidate of the contour method passes, its contours merged with
-an occluder are looked at too (a neighbour's face may have been the only proper contour). When
-no candidate of a method passes, those that reached no core (a dark contour cut short by the lit
-tube wall, an inner border that does not refine) are grown to the outermost strong border within
-a few annulus widths outside them and evaluated from there (strong borders only: the paper's and
-tags' outer border is the strongest step). The first method
-that leaves exactly one core, with no other core seen, wins. Any doubt gives ``found=False`` with
-the reason.
+candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its border
+(outer or inner) identified by its concentric partner, the other border refined too, the circle
+pose solved (closed form, then fitted to both borders at once; a faint outer border, as the
+envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the inner one only
+where it is clear of the lit tube wall) and gated: recipe ranges, fit, pose uncertainty, axis
+against the hint, the dark hole inside the inner border, an evenly lit annulus (strictly for faint
+outer borders), the winding's look and, for faint outer borders, the tube's far end
+(:mod:`vision.far_end`); for strong borders also their polarity (brighter outside) and the pose's
+footing: it must not rest on scattered edge points off the borders' arcs, and the outer border's
+own axis must agree with the two borders'. A faint border's candidate that does not settle under
+the refinement is refined as the faint partner is (:mod:`vision.faint`), and then its pose must be
+confirmed by the far end, not only not contradicted; one refused after its two borders' fit gets
+further passes, each from where the last fit puts the inner border, in a narrow window. Which of
+the two pose solutions is real is told by the axis hint and by the inside of the core's tube
+(:mod:`vision.tube`), which must not contradict each other. When no candidate of the contour method
+passes, its contours merged with an occluder are looked at too (a neighbour's face may have been
+the only proper contour). When no candidate of a method passes, those that reached no core (a dark
+contour cut short by the lit tube wall, an inner border that does not refine) are grown to the
+outermost strong border within a few annulus widths outside them and evaluated from there (strong
+borders only: the paper's and tags' outer border is the strongest step). The first method that
+leaves exactly one core, with no other core seen, wins. Any doubt gives ``found=False`` with the
+reason.
 """
 
 from __future__ import annotations
@@ -166,14 +166,19 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
 
 
 def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel,
-                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None
-                       ) -> tuple[Accepted | None, str]:
+                       recipe: Recipe, hint: np.ndarray | None, seen: list | None = None,
+                       grown: bool = False) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
     A candidate that does not refine where it is may lie between the two borders (a coarse
     contour of a blurred or dim annulus): unless both borders are wanted, it is refined again with
     a window as wide as the annulus from outside in (:func:`vision.refine.refine` with
-    ``outermost``), which settles on the outer border.
+    ``outermost``), which settles on the outer border; not a ``grown`` one, which lies on the
+    outermost steps already (:func:`_grown`).
+
+    A strong border (paper, tags) must be brighter outside than inside, as both of a core's are (the
+    dark hole inside the annulus, the annulus inside the brighter winding): the wound face's own
+    outer edge against a dark background has the core's shape but not its polarity.
 
     Once the candidate's border is known, its concentric partner (the annulus's other border) is
     refined too where it shows, and the pose is fitted to both borders' points at once (two
@@ -190,7 +195,7 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     (which uses only the border's part clear of the wall) starts the next one closer. Each pass
     must pass every check itself; when none does, the first pass's reason stands.
     """
-    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen)
+    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, outside_in=not grown)
     for _ in range(MORE_PASSES if recipe.both_borders else 0):
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
@@ -204,13 +209,13 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
 
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
-              hint: np.ndarray | None, seen: list | None, window_px: float | None = None
+              hint: np.ndarray | None, seen: list | None, window_px: float | None = None, outside_in: bool = True
               ) -> tuple[Accepted | None, str, ConcentricFit | None]:
     """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
     borders' two-border fit when one was made (also when a later check refuses).
 
     ``window_px`` is the candidate's refinement window (half-width, px); None: from the annulus's
-    width.
+    width. ``outside_in``: a strong candidate that does not refine is refined from outside in.
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -220,7 +225,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     window = float(np.clip(0.4 * gap, 2.0, 15.0)) if window_px is None else window_px
     ref = refine(image_f, camera, candidate, window)
-    if ref is None and not recipe.both_borders:  # it may lie between the two borders: the outer one, from outside
+    if ref is None and outside_in and not recipe.both_borders:  # it may lie between the borders: the outer one
         ref = refine(image_f, camera, candidate, float(np.clip(OUTERMOST_WINDOW * gap, 2.0, 30.0)), outermost=True)
     unsettled = ref is None and recipe.both_borders
     if unsettled:  # a faint, patchy border that does not settle on its own: weaker evidence
@@ -240,6 +245,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         ev = "" if evidence is None else (f" (inner partner {evidence.inner_partner:.2f}, "
                                           f"outer partner {evidence.outer_partner:.2f})")
         return None, "cannot tell which core border was found" + ev, None
+    if not recipe.both_borders and ref.contrast < 0:  # strong: hole darker than annulus, annulus than winding
+        return None, f"the {border} border is darker outside than inside (no core's: a winding's edge)", None
     # the other border: its concentric partner, refined too when it is there
     partner = partner_ellipse(pose, outer_r, ratio if border == "outer" else 1.0 / ratio, camera)
     gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0 if partner is not None else 0.0
@@ -390,15 +397,15 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, image_f: np.ndarray, camera: CameraModel,
-                  recipe: Recipe, hint: np.ndarray | None, seen: list
+                  recipe: Recipe, hint: np.ndarray | None, seen: list, grown: bool = False
                   ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
-    """:func:`evaluate_candidate` of each candidate: the accepted ones, the others' reasons and the
-    refused candidates that reached no core (added nothing to ``seen``)."""
+    """:func:`evaluate_candidate` of each candidate (``grown`` ones or not): the accepted ones, the
+    others' reasons and the refused candidates that reached no core (added nothing to ``seen``)."""
     accepted, why, coreless = [], [], []
     for cand in candidates:
         before = len(seen)
         try:
-            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen)
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, grown)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
             a, reason = None, f"numerical failure ({exc})"
         (accepted.append(a) if a is not None else why.append(reason))
@@ -476,7 +483,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             why, coreless = why + why_more, coreless + coreless_more
         if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
             grown = _grown(coreless, image_f, recipe, tried)
-            accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, [])[0]  # not another core
+            accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, [], True)[0]  # not another core
         best, reason = select_one(accepted)
         if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
             return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",

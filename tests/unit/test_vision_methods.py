@@ -188,6 +188,29 @@ def test_contours_merged_with_a_post_are_looked_at_when_the_proper_ones_are_no_c
     assert dist < 0.003 and ang < 0.5
 
 
+def test_a_winding_edge_darker_outside_is_no_core_border_and_no_core_seen():
+    # the reel's wound face ends 1.6 core radii out against a dark background: a ring of the core's
+    # shape whose edge is darker outside, which a core's border (hole or annulus inside) never is
+    from vision.detect import evaluate_candidate
+    truth = _view(0.7, 20.0, 0.3, (0.0, 0.01))
+    image = draw_core(truth, np.random.default_rng(9), levels=(12, 90, 190)).astype(np.float32)
+    rim = _border(truth, 1.6 * 0.085)
+    mask = np.zeros(image.shape, np.uint8)
+    cv2.ellipse(mask, (rim.center_px, rim.axes_px, rim.angle_deg), 255, -1)
+    image[mask == 0] = 20.0
+    # and a weak step where that ring's outer partner would be (the background's texture): taken for
+    # the core's inner border, the ring's border is decided
+    beyond = _border(truth, 1.6 * 0.085 * 85 / 77)
+    mask[:] = 0
+    cv2.ellipse(mask, (beyond.center_px, beyond.axes_px, beyond.angle_deg), 255, -1)
+    image[mask == 0] = 50.0
+    seen = []
+    a, why = evaluate_candidate(rim, "contour", image, MODEL, builtin_recipe("paper"), truth.rotation[:, 2], seen)
+    assert a is None and "darker outside than inside" in why and not seen
+    det = detect_core(np.clip(image, 0, 255).astype(np.uint8), builtin_recipe("paper"), MODEL, truth.rotation[:, 2])
+    assert det.found, det.reason
+
+
 def test_contour_fallback_candidates_within_a_quarter_of_the_annulus_are_one():
     from vision.contour import _same
     a = Ellipse((1000.0, 700.0), (600.0, 540.0), 30.0)  # paper: the annulus is 25 px wide at this size
