@@ -26,7 +26,7 @@ from vision.circle_pose import CirclePose, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
 from vision.refine import Refined, edge_profiles
-from vision.tube import FACE_BAND, face_seen, wall_depth
+from vision.tube import FACE_BAND, WINDING_RADIUS, face_seen, wall_depth
 
 PARTNER_POINTS = 180
 TOLERANCE_PX = 1.5   # an edge within this of the predicted partner counts
@@ -122,12 +122,13 @@ def _ring_samples(image: np.ndarray, pose: CirclePose, radii: np.ndarray, camera
 
 
 def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
-                    ratio: float, thickness: float) -> float | None:
+                    ratio: float, thickness: float, strong: bool = False) -> float | None:
     """Share of the hole samples looking deep into the tube that are dark (see :func:`hole_reason`)."""
     ri = ratio * outer_radius
     gap = outer_radius - ri
     hole_radii = ri - gap * np.array([0.3, 0.4, 0.5, 0.6, 0.7])
     annulus = _ring_samples(image, pose, ri + gap * np.array([0.4, 0.5, 0.6]), camera)
+    winding = _ring_samples(image, pose, np.array([WINDING_RADIUS * outer_radius]), camera)[0] if strong else None
     hole = _ring_samples(image, pose, hole_radii, camera)
     n = hole.shape[1]
     pts = ring_points(pose, hole_radii, n)
@@ -140,7 +141,7 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     sample = deep & np.isfinite(hole) & ok[None, :]
     if sample.sum() < MIN_DEEP_SAMPLES:
         return None
-    seen = sample & face_seen(a)[None, :]
+    seen = sample & (face_seen(a) & (True if winding is None else face_seen(winding)))[None, :]
     if seen.sum() >= MIN_DEEP_SAMPLES:  # leave out the angles an occluder covers (else a shaded face: all)
         sample = seen
     aa = np.broadcast_to(a, hole.shape)
@@ -151,7 +152,7 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
 
 
 def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
-                thickness: float) -> str | None:
+                thickness: float, strong: bool = False) -> str | None:
     """Why the core's hole is not where ``pose`` (of the OUTER border) puts it, or None.
 
     Through the hole one sees the tube's inner wall and, deeper, its dark inside; the annulus is
@@ -162,9 +163,11 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
     far out (a texture ring of the winding taken for the outer border) puts the lit annulus where
     the hole should be and fails; an occluder covers hole and annulus alike, so the angles where
     the annulus does not look like the face (:func:`vision.tube.face_seen`) are left out when
-    enough others remain.
+    enough others remain; for a ``strong`` core (its winding far brighter than its face) so are the
+    angles where the winding beside it does not look like the winding (an occluder as bright as
+    the face).
     """
-    share = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness)
+    share = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness, strong)
     if share is None:
         return "too little of the core in the image to see its hole"
     if share < MIN_DARK_SHARE:

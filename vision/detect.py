@@ -161,7 +161,7 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
     if poses is None:
         return None, "degenerate ellipse", False
     tube = tube_choice(image_f, camera, poses, recipe.radius_ratio * outer_r, recipe.thickness,
-                       TUBE_MIN_CONTRAST)
+                       TUBE_MIN_CONTRAST, None if recipe.both_borders else outer_r)
     return choose_pose(poses, hint, recipe, tube)
 
 
@@ -297,7 +297,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = _strong_fit_reason(*strong_fit, camera.K, outer_axis)
         if why:
             return None, why, None
-    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness)
+    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders)
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
         why = annulus_reason(image_f, camera, pose, outer_r, ratio,
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)

@@ -8,8 +8,9 @@ inner border, how deep their ray meets the wall. The real solution's "shallow wa
 bright and its "deep" points dark; the mirror solution predicts the crescent on the other side.
 This works near-frontal too (the crescent is ``thickness * tan(tilt)`` wide) and without any hint.
 An occluder across the core (a shelf, a post) covers hole and face alike: the angles where the
-face just outside the inner border does not look like the face (:func:`face_seen`) are left out
-when enough others remain.
+face just outside the inner border does not look like the face (:func:`face_seen`), or, for a
+strong core (its winding far brighter than its face), where the winding beside it does not look
+like the winding (an occluder as bright as the face), are left out when enough others remain.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ SHALLOW = 0.35   # of the thickness: a ray meeting the wall this shallow sees th
 MIN_SAMPLES = 12  # of each kind, for a score
 FACE_RADIUS = 1.02  # of the inner radius: the ring of the core's face (annulus) beside the hole
 FACE_BAND = 0.2     # a face sample off the face's median by more than this share is not the face
+WINDING_RADIUS = 1.1  # of the outer radius: the ring of a strong core's winding beside it (inside its labels)
 
 
 def face_seen(face: np.ndarray) -> np.ndarray:
@@ -62,21 +64,29 @@ def wall_depth(pose: CirclePose, inner_radius: float, pts: np.ndarray) -> np.nda
 
 
 def tube_score(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
-               thickness: float) -> float | None:
+               thickness: float, outer_radius: float | None = None) -> float | None:
     """Median brightness of the points the pose says see the wall near the front, minus that of
     the points it says look deep (grey levels), at the angles where the face beside the hole is
-    seen (all angles when too few are); None when too few of either are in the image."""
-    pts = ring_points(pose, np.append(RADII, FACE_RADIUS) * inner_radius, ANGLES)
-    z = wall_depth(pose, inner_radius, pts[:-ANGLES])
+    seen (all angles when too few are); None when too few of either are in the image.
+
+    With ``outer_radius`` (a strong core: its winding far brighter than its face) the angles where
+    the winding beside the core (:data:`WINDING_RADIUS`) does not look like the winding are left
+    out too: an occluder as bright as the face covers the winding.
+    """
+    radii = np.append(RADII * inner_radius, FACE_RADIUS * inner_radius)
+    if outer_radius is not None:
+        radii = np.append(radii, WINDING_RADIUS * outer_radius)
+    pts = ring_points(pose, radii, ANGLES)
+    z = wall_depth(pose, inner_radius, pts[:len(RADII) * ANGLES])
     px = camera.project(pts).astype(np.float32)
     h, w = image.shape
     ok = (px[:, 0] >= 1) & (px[:, 0] <= w - 2) & (px[:, 1] >= 1) & (px[:, 1] <= h - 2)
     vals = cv2.remap(image, px[:, 0].reshape(1, -1), px[:, 1].reshape(1, -1), cv2.INTER_LINEAR).ravel()
-    face = np.where(ok[-ANGLES:], vals[-ANGLES:], np.nan)
-    ok, vals = ok[:-ANGLES], vals[:-ANGLES]
+    around = np.where(ok[len(RADII) * ANGLES:], vals[len(RADII) * ANGLES:], np.nan).reshape(-1, ANGLES)
+    ok, vals = ok[:len(RADII) * ANGLES], vals[:len(RADII) * ANGLES]
     shallow = ok & (z < SHALLOW * thickness)
     deep = ok & (z > thickness)
-    seen = np.tile(face_seen(face), len(RADII))
+    seen = np.tile(np.logical_and.reduce([face_seen(ring) for ring in around]), len(RADII))
     if (shallow & seen).sum() >= MIN_SAMPLES and (deep & seen).sum() >= MIN_SAMPLES:
         shallow, deep = shallow & seen, deep & seen  # else a smoothly shaded face: all angles
     if shallow.sum() < MIN_SAMPLES or deep.sum() < MIN_SAMPLES:
@@ -85,14 +95,15 @@ def tube_score(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_r
 
 
 def tube_choice(image: np.ndarray, camera: CameraModel, poses: tuple[CirclePose, CirclePose],
-                inner_radius: float, thickness: float, min_contrast: float) -> int | None:
+                inner_radius: float, thickness: float, min_contrast: float, outer_radius: float | None = None
+                ) -> int | None:
     """Index of the solution the tube's inside confirms, or None when it does not tell.
 
     The chosen one must score at least ``min_contrast`` grey levels plus three times the other's
     score if that is positive (the mirror solution of a real crescent scores below zero; two
     positive scores mean something else, an occluder or a near-frontal view, is in the hole).
     """
-    scores = [tube_score(image, camera, p, inner_radius, thickness) for p in poses]
+    scores = [tube_score(image, camera, p, inner_radius, thickness, outer_radius) for p in poses]
     if any(s is None for s in scores):
         return None
     i = int(np.argmax(scores))

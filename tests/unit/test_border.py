@@ -127,6 +127,24 @@ def test_the_hole_check_leaves_out_the_angles_an_occluder_covers(core):
     assert "hole" in hole_reason(shelf, MODEL, right, RO / RATIO, RATIO, 0.1)  # a ring too far out still fails
 
 
+def test_the_hole_check_of_a_strong_core_tells_an_occluder_as_bright_as_the_face_by_the_winding(core):
+    """An occluder as bright as the annulus over the deep side of the hole: the face beside the hole
+    cannot tell it, the winding it covers too (far brighter than the face) can."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    c = MODEL.project(truth.translation[None])[0]
+    pts = ring_points(right, np.array([0.95 * RO * RATIO]), 120)
+    deep = MODEL.project(pts)[wall_depth(right, RO * RATIO, pts) > 0.012] - c
+    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
+    yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
+    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (_border(truth, 0.085).axes_px[1] / 2)
+    post = image.copy()
+    post[(s > 0.0) & (s < 1.0)] = 90  # a post across the deep side of the hole, the annulus and the winding
+    assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1)
+    assert hole_reason(post, MODEL, right, RO, RATIO, 0.1, strong=True) is None
+    assert "hole" in hole_reason(post, MODEL, right, RO / RATIO, RATIO, 0.1, strong=True)  # a ring too far out
+
+
 def test_face_seen_leaves_out_an_occluders_run_of_angles():
     face = np.full(180, 90.0)
     face[40:70] = 160.0   # a bright shelf
@@ -172,3 +190,30 @@ def test_a_shelf_over_the_deep_side_of_the_hole_does_not_pick_the_mirror_pose():
         shelf = img.copy()
         shelf[s > 1.0 - cover] = 170
         assert tube_choice(shelf, MODEL, poses, ri, thickness, 6.0) in expected, cover
+
+
+def test_a_post_as_bright_as_the_face_is_told_by_the_winding_it_covers():
+    """A post as bright as the core's face over the deep side of the hole: the face beside the hole
+    cannot tell it, so the deep inside looks lit and the mirror solution scores; the winding it
+    covers too (a strong core's, far brighter than the face) tells it, and the tube then picks the
+    right solution or says it cannot tell."""
+    ri, ro, thickness = 0.079, 0.083, 0.03
+    truth = _view(0.8, 20.0, 0.5)
+    pose, img = _tags_tube_view(truth, np.random.default_rng(6), ri, thickness)
+    outside = np.zeros(img.shape, np.uint8)
+    cv2.fillPoly(outside, [np.round(MODEL.project(ring_points(pose, np.array([ro]), 360))).astype(np.int32)], 255)
+    img[outside == 0] = 190.0  # the winding round the core
+    e = ellipse_from_conic(fit_direct(MODEL.project(ring_points(pose, np.array([ri]), 90))))
+    poses = circle_poses(e, MODEL.K, ri)
+    right = int(np.argmax([p.normal @ pose.normal for p in poses]))
+    c = MODEL.project(pose.center[None])[0]
+    pts = ring_points(pose, np.array([0.9 * ri]), 120)
+    deep = MODEL.project(pts)[wall_depth(pose, ri, pts) > thickness] - c
+    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (e.axes_px[1] / 2)
+    post = img.copy()
+    post[(s > 0.3) & (s < 1.5)] = 100.0
+    assert tube_choice(post, MODEL, poses, ri, thickness, 6.0) == 1 - right
+    assert tube_choice(post, MODEL, poses, ri, thickness, 6.0, ro) in {right, None}
+    assert tube_choice(img, MODEL, poses, ri, thickness, 6.0, ro) == right
