@@ -182,7 +182,9 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     The darker fifth of a band of winding just outside the core (1.15 to 1.35 outer radii) over
     the annulus's median brightness must lie in ``[lo, hi]`` (either may be None). Angles where the
     annulus itself is dark (below :data:`COVERED` of its median: a strap or a post across the
-    core) are left out of both: what lies over the core there is not the winding.
+    core) are left out of both: what lies over the core there is not the winding. A darker fifth
+    clipped at the image's white (:data:`SATURATED`) while the annulus is not only bounds the ratio
+    from below: the winding is at least that much brighter than the annulus, so ``lo`` holds.
     """
     if lo is None and hi is None:
         return None
@@ -197,13 +199,16 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     annulus, winding = annulus[:, clear], winding[:, clear]
     if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
         return "too little of the winding in the image to tell the reel type"
-    r = float(np.nanpercentile(winding, 20)) / max(float(np.nanmedian(annulus)), 1.0)
-    if (lo is not None and r < lo) or (hi is not None and r > hi):
+    dark_fifth, face = float(np.nanpercentile(winding, 20)), float(np.nanmedian(annulus))
+    r = dark_fifth / max(face, 1.0)
+    clipped = dark_fifth >= SATURATED > face
+    if (lo is not None and r < lo and not clipped) or (hi is not None and r > hi):
         return f"the winding does not look like this reel type's (brightness ratio {r:.2f})"
     return None
 
 
 COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check)
+SATURATED = 254.0  # grey level of a mono8 image's clipped white
 
 
 ANNULUS_BAND = FACE_BAND  # an annulus sample off its median by more than this share is not the face

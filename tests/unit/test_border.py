@@ -75,6 +75,18 @@ def test_the_winding_tells_the_reel_type(core):
     assert winding_reason(image, MODEL, right, RO, RATIO, None, None) is None
 
 
+def test_a_winding_clipped_at_white_passes_the_lower_ratio_it_bounds(core):
+    # an over-exposed view: the annulus at 216, the winding clipped at 255 (a measured ratio of 1.18
+    # that is only a lower bound); a winding as bright as the annulus is still refused
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    bright = np.clip(image * 2.4, 0, 255)
+    assert winding_reason(bright, MODEL, right, RO, RATIO, 1.2, None) is None
+    assert "reel type" in winding_reason(bright, MODEL, right, RO, RATIO, 1.2, 1.1)  # the upper limit still holds
+    flat = np.clip(image * 2.4, 0, 216)
+    assert "reel type" in winding_reason(flat, MODEL, right, RO, RATIO, 1.2, None)
+
+
 def _strapped(image, truth, width_px=240, level=20):
     """``image`` with a dark strap ``width_px`` wide across the core's centre (as a strap over a reel)."""
     out = image.copy()
