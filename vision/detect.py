@@ -483,7 +483,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             why, coreless = why + why_more, coreless + coreless_more
         if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
             grown = _grown(coreless, image_f, recipe, tried)
-            accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, [], True)[0]  # not another core
+            accepted = _evaluate_all(grown, method, image_f, camera, recipe, hint, seen, True)[0]
         best, reason = select_one(accepted)
         if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
             return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
