@@ -14,20 +14,20 @@ clearly, with the far rim's points instead of the outer border's, the tube's len
 axis) and gated: recipe ranges, fit, pose uncertainty, axis against the hint, the dark hole inside
 the inner border, an evenly lit annulus (strictly for faint outer borders), the winding's look and,
 for faint outer borders, the tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
-for strong borders also the pose's footing: it must not rest on scattered edge points off the
-borders' arcs, and the outer border's own axis must agree with the two borders'. A faint border's
-candidate that does not settle under the refinement is refined as the faint partner is
-(:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only not
-contradicted; one refused after its two borders' fit gets further passes, each from where the last
-fit puts the inner border, in a narrow window. Which of the two pose solutions is real is told by
-the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not contradict
-each other. When no candidate of the contour method passes, its contours merged with an occluder are
-looked at too (a neighbour's face may have been the only proper contour). When no candidate of a
-method passes, those that reached no core (a dark contour cut short by the lit tube wall, an inner
-border that does not refine) are grown to the outermost strong border within a few annulus widths
-outside them and evaluated from there (strong borders only: the paper's and tags' outer border is
-the strongest step). The first method that leaves exactly one core, with no other core seen, wins.
-Any doubt gives ``found=False`` with the reason.
+for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
+on scattered edge points off the borders' arcs, and the outer border's own axis must agree with the
+two borders'. A faint border's candidate that does not settle under the refinement is refined as the
+faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only
+not contradicted; one refused after its two borders' fit gets further passes, each from where the
+last fit puts the inner border, in a narrow window. Which of the two pose solutions is real is told
+by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
+contradict each other. When no candidate of the contour method passes, its contours merged with an
+occluder are looked at too (a neighbour's face may have been the only proper contour). When no
+candidate of a method passes, those that reached no core (a dark contour cut short by the lit tube
+wall, an inner border that does not refine) are grown to the outermost strong border within a few
+annulus widths outside them and evaluated from there (strong borders only: the paper's and tags'
+outer border is the strongest step). The first method that leaves exactly one core, with no other
+core seen, wins. Any doubt gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
@@ -167,19 +167,24 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
     if poses is None:
         return None, "degenerate ellipse", False
     tube = tube_choice(image_f, camera, poses, recipe.radius_ratio * outer_r, recipe.thickness,
-                       TUBE_MIN_CONTRAST)
+                       TUBE_MIN_CONTRAST, None if recipe.both_borders else outer_r)
     return choose_pose(poses, hint, recipe, tube)
 
 
 def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel,
                        recipe: Recipe, hint: np.ndarray | None, seen: list | None = None, shaped: bool = False,
-                       passes: list | None = None) -> tuple[Accepted | None, str]:
+                       grown: bool = False, passes: list | None = None) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
     A candidate that does not refine where it is may lie between the two borders (a coarse
     contour of a blurred or dim annulus): unless both borders are wanted, it is refined again with
     a window as wide as the annulus from outside in (:func:`vision.refine.refine` with
-    ``outermost``), which settles on the outer border.
+    ``outermost``), which settles on the outer border; not a ``grown`` one, which lies on the
+    outermost steps already (:func:`_grown`).
+
+    A strong border (paper, tags) must be brighter outside than inside, as both of a core's are (the
+    dark hole inside the annulus, the annulus inside the brighter winding): the wound face's own
+    outer edge against a dark background has the core's shape but not its polarity.
 
     Once the candidate's border is known, its concentric partner (the annulus's other border) is
     refined too where it shows, and the pose is fitted to both borders' points at once (two
@@ -203,7 +208,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
     refinement settles: a faint border's pose from it must be confirmed by the far end.
     """
-    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, confirm=shaped)
+    accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, confirm=shaped,
+                                   outside_in=not grown)
     for _ in range(MORE_PASSES if recipe.both_borders else 0):
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
@@ -228,14 +234,15 @@ def _same_start(a: Ellipse, b: Ellipse) -> bool:
 
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
-              hint: np.ndarray | None, seen: list | None, window_px: float | None = None, confirm: bool = False
+              hint: np.ndarray | None, seen: list | None, window_px: float | None = None, confirm: bool = False,
+              outside_in: bool = True
               ) -> tuple[Accepted | None, str, ConcentricFit | None]:
     """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
     borders' two-border fit when one was made (also when a later check refuses).
 
     ``window_px`` is the candidate's refinement window (half-width, px); None: from the annulus's
     width. ``confirm``: a faint border's pose must be confirmed by the far end (as an unsettled
-    candidate's).
+    candidate's). ``outside_in``: a strong candidate that does not refine is refined from outside in.
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -245,7 +252,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
     window = float(np.clip(0.4 * gap, 2.0, 15.0)) if window_px is None else window_px
     ref = refine(image_f, camera, candidate, window)
-    if ref is None and not recipe.both_borders:  # it may lie between the two borders: the outer one, from outside
+    if ref is None and outside_in and not recipe.both_borders:  # it may lie between the borders: the outer one
         ref = refine(image_f, camera, candidate, float(np.clip(OUTERMOST_WINDOW * gap, 2.0, 30.0)), outermost=True)
     unsettled = ref is None and recipe.both_borders
     if unsettled:  # a faint, patchy border that does not settle on its own: weaker evidence
@@ -265,6 +272,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         ev = "" if evidence is None else (f" (inner partner {evidence.inner_partner:.2f}, "
                                           f"outer partner {evidence.outer_partner:.2f})")
         return None, "cannot tell which core border was found" + ev, None
+    if not recipe.both_borders and ref.contrast < 0:  # strong: hole darker than annulus, annulus than winding
+        return None, f"the {border} border is darker outside than inside (no core's: a winding's edge)", None
     # the other border: its concentric partner, refined too when it is there
     partner = evidence.inner_curve if border == "outer" else evidence.outer_curve
     gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0
@@ -314,7 +323,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = _strong_fit_reason(*strong_fit, camera.K, outer_axis)
         if why:
             return None, why, None
-    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness)
+    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders)
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
         why = annulus_reason(image_f, camera, pose, outer_r, ratio,
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)
@@ -480,7 +489,7 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         why, coreless = why + why_more, coreless + coreless_more
     if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
         grown = _grown(coreless, image_f, recipe, tried)
-        accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, [], passes)[0]  # no other core
+        accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, seen, passes, True)[0]
     best, reason = select_one(accepted)
     if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
         return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
@@ -496,15 +505,16 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,
-                  recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[Ellipse]
+                  recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[Ellipse], grown: bool = False
                   ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
-    """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint): the accepted ones, the
-    others' reasons and the refused candidates that reached no core (added nothing to ``seen``)."""
+    """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint; ``grown`` ones or not):
+    the accepted ones, the others' reasons and the refused candidates that reached no core (added
+    nothing to ``seen``)."""
     accepted, why, coreless = [], [], []
     for cand in candidates:
         before = len(seen)
         try:
-            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped, passes)
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped, grown, passes)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
             a, reason = None, f"numerical failure ({exc})"
         (accepted.append(a) if a is not None else why.append(reason))
