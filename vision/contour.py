@@ -52,15 +52,17 @@ def trimmed_fit(pts: np.ndarray) -> np.ndarray | None:
     remain. The pieces dropped are the dark occluder's or the background's that merged with the
     core's dark inside in the thresholded image.
     """
-    arcs = np.array_split(np.arange(len(pts)), ARCS)
+    q, r = divmod(len(pts), ARCS)
+    ends = np.cumsum([q + 1] * r + [q] * (ARCS - r)).tolist()  # numpy.array_split's pieces
+    arcs = [slice(a, b) for a, b in zip([0] + ends[:-1], ends)]
     keep = list(range(ARCS))
     while len(keep) >= MIN_KEPT_ARCS:
-        sel = np.concatenate([arcs[i] for i in keep])
-        coeffs = fit_direct(pts[sel])
+        sel = np.concatenate([pts[arcs[i]] for i in keep])
+        coeffs = fit_direct(sel)
         if coeffs is None:
             return None
         d = sampson_distance(coeffs, pts)
-        if d[sel].mean() <= TRIMMED_GOODNESS_PX:
+        if np.concatenate([d[arcs[i]] for i in keep]).mean() <= TRIMMED_GOODNESS_PX:
             return coeffs
         keep.pop(int(np.argmax([d[arcs[i]].mean() for i in keep])))
     return None
@@ -88,16 +90,8 @@ def arc_fits(pts: np.ndarray, pairs: bool = True) -> list[np.ndarray]:
         return []
     start = int(np.argmax(cut))  # walk from a cut so no arc wraps round the end of the array
     order = np.roll(np.arange(n), -start)
-    arcs, run = [], []
-    for i in order:
-        if cut[i]:
-            if len(run) >= MIN_TRIM_POINTS:
-                arcs.append(np.array(run))
-            run = []
-        else:
-            run.append(i)
-    if len(run) >= MIN_TRIM_POINTS:
-        arcs.append(np.array(run))
+    cuts = np.flatnonzero(cut[order]).tolist() + [n]  # the arcs lie between them
+    arcs = [order[a + 1:b] for a, b in zip(cuts[:-1], cuts[1:]) if b - a - 1 >= MIN_TRIM_POINTS]
     # single arcs and pairs of arcs (the hole's on both sides of an occluder), the most points first
     pieces = list(arcs) + ([np.concatenate([a, b]) for i, a in enumerate(arcs) for b in arcs[i + 1:]] if pairs else [])
     out = []
