@@ -1,8 +1,8 @@
 """The working copies and the one edge extraction the edge methods (RBrown, Hough) share.
 
 The full image's float copy (what the refinement and the checks sample) is made in a background
-thread (:data:`_BACKGROUND`, one worker; NumPy's cast releases the GIL) while the caller makes the
-working copies and the candidates.
+thread (:func:`_background`, one worker per process; NumPy's cast releases the GIL) while the caller
+makes the working copies and the candidates.
 
 The edge methods work on a copy of the image resized to 480 rows (the paper's 480p). Canny's
 thresholds are tuned until at least ``min_feat`` solid edges of ``min_edge_size_px`` appear, then
@@ -12,6 +12,7 @@ skeleton is cut at its junctions into fragments. Coordinates are (u, v) px of th
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -25,7 +26,16 @@ WORK_ROWS = 480
 # Canny high thresholds tried, as percentiles of the gradient magnitude, from strict to lenient.
 _PERCENTILES = (97.0, 94.0, 90.0, 85.0, 78.0)
 _MAX_FRAGMENTS = 400
-_BACKGROUND = ThreadPoolExecutor(max_workers=1, thread_name_prefix="work-image")
+_BACKGROUND: dict[int, ThreadPoolExecutor] = {}  # process id -> its background thread
+
+
+def _background() -> ThreadPoolExecutor:
+    """This process's background thread (a forked child gets its own: the parent's is not in it)."""
+    pid = os.getpid()
+    if pid not in _BACKGROUND:
+        _BACKGROUND.clear()
+        _BACKGROUND[pid] = ThreadPoolExecutor(max_workers=1, thread_name_prefix="work-image")
+    return _BACKGROUND[pid]
 
 
 @dataclass(frozen=True)
@@ -70,7 +80,7 @@ class WorkImage:
     @classmethod
     def of(cls, image: np.ndarray) -> "WorkImage":
         """The work image of ``image`` (H, W) uint8, its float copy started in the background."""
-        return cls(image, _float=_BACKGROUND.submit(image.astype, np.float32))
+        return cls(image, _float=_background().submit(image.astype, np.float32))
 
     @property
     def full_float(self) -> np.ndarray:

@@ -40,3 +40,19 @@ def test_float_copy_is_the_image_as_float32_made_in_the_background_or_on_demand(
         copy = work.full_float
         assert copy.dtype == np.float32 and np.array_equal(copy, img.astype(np.float32))
         assert work.full_float is copy
+
+
+def test_float_copy_is_made_in_a_forked_child_too():
+    import multiprocessing
+
+    img = _image(40, 60)
+    assert WorkImage.of(img).full_float.shape == (40, 60)  # the parent's background thread is running
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=lambda: send.send(bool(np.array_equal(WorkImage.of(img).full_float, img))))
+    child.start()
+    answered = recv.poll(20.0)
+    child.join(1.0)
+    if child.is_alive():
+        child.kill()
+    assert answered and recv.recv()
