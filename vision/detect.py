@@ -409,10 +409,10 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     for method in recipe.methods:
         candidates = METHODS[method](work, recipe)[:MAX_CANDIDATES]
-        image_f = work.full_float
         if not candidates:
             reasons.append(f"{method}: no candidate")
             continue
+        image_f = work.full_float
         accepted, why = [], []
         for cand in candidates:
             try:
