@@ -58,7 +58,9 @@ class CameraModel:
         z = pts[:, 2]
         inv_z = np.divide(1.0, z, out=np.ones_like(z), where=z != 0)
         x, y = pts[:, 0] * inv_z, pts[:, 1] * inv_z
-        k1, k2, p1, p2, k3, k4, k5, k6 = [*self.dist.tolist(), 0.0, 0.0, 0.0][:8]
+        coeffs = np.zeros(8)
+        coeffs[:self.dist.size] = self.dist  # plumb_bob's 5 or rational_polynomial's 8 (more: an error)
+        k1, k2, p1, p2, k3, k4, k5, k6 = coeffs.tolist()
         r2 = x * x + y * y
         r4 = r2 * r2
         r6 = r4 * r2
