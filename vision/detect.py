@@ -201,8 +201,9 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     (which uses only the border's part clear of the wall) starts the next one closer. Each pass
     must pass every check itself; when none does, the first pass's reason stands. One refused for
     its winding (the reel type) gets none: a pass on the same core cannot change that. ``passes``
-    (a view's further passes' starts, appended to) ends the passes at a start within
-    :data:`SAME_START_PX` of one already made: other candidates' passes often meet on one border.
+    (a view's further passes' starts and whether they were ``shaped``, appended to) ends the passes
+    at a start within :data:`SAME_START_PX` of one already made alike: other candidates' passes
+    often meet on one border.
 
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
@@ -214,10 +215,10 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
         start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
-        if start is None or (passes is not None and any(_same_start(start, p) for p in passes)):
+        if start is None or (passes is not None and any(c == shaped and _same_start(start, p) for p, c in passes)):
             break
         if passes is not None:
-            passes.append(start)
+            passes.append((start, shaped))
         again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
                                           shaped)
         if again is not None:
@@ -470,7 +471,7 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
 
 def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, work: WorkImage,
                         camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list,
-                        tried: list[Ellipse], passes: list[Ellipse]) -> Detection | str:
+                        tried: list[Ellipse], passes: list[tuple[Ellipse, bool]]) -> Detection | str:
     """The detection one method's candidates settle (found, or a doubt no other method can remove:
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
 
@@ -505,7 +506,8 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,
-                  recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[Ellipse], grown: bool = False
+                  recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[tuple[Ellipse, bool]],
+                  grown: bool = False
                   ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
     """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint; ``grown`` ones or not):
     the accepted ones, the others' reasons and the refused candidates that reached no core (added
@@ -578,7 +580,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     reasons = []
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     tried: list[Ellipse] = []  # every start evaluated
-    passes: list[Ellipse] = []  # every further pass's start
+    passes: list[tuple[Ellipse, bool]] = []  # every further pass's start, shaped or not
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
         if method == "hough" and hint is not None and recipe.both_borders:  # then the faint borders shaped
