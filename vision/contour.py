@@ -166,8 +166,14 @@ def merged_candidates(work: WorkImage, recipe: Recipe, first: tuple | None = Non
 
     ``first`` is the unblurred round's threshold image and contours when already made. The detection
     also asks for these when the proper contours (:func:`contour_candidates`) were none of the core's:
-    a neighbour's face may be a proper contour while the core's own merged with a post.
+    a neighbour's face may be a proper contour while the core's own merged with a post. They are
+    made once per image and recipe (:meth:`vision.edges.WorkImage.cached`).
     """
+    return list(work.cached(("merged", recipe), lambda: _merged(work, recipe, first)))
+
+
+def _merged(work: WorkImage, recipe: Recipe, first: tuple | None) -> list[Ellipse]:
+    """:func:`merged_candidates`, made."""
     f = 1.0 / work.coarse_factor
     h, w = work.coarse.shape
     lo, hi = _area_range(work, recipe)

@@ -121,6 +121,13 @@ class WorkImage:
                 self.full[: h - h % k, : w - w % k], (w // k, h // k), interpolation=cv2.INTER_AREA)
         return self._copies["coarse"]
 
+    def cached(self, key: tuple, make):
+        """``make()``'s result for this image, made once per ``key`` (a method's per-view work that
+        two steps of the detection ask for)."""
+        if key not in self._copies:
+            self._copies[key] = make()
+        return self._copies[key]
+
     def edges(self, recipe: Recipe) -> EdgeMap:
         """The shared edge map (computed once per image and recipe settings)."""
         key = (recipe.sigma0, recipe.min_edge_size_px, recipe.min_feat)

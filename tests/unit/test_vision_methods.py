@@ -297,3 +297,17 @@ def test_hint_vote_takes_no_votes_from_views_more_oblique_than_the_recipe_allows
     _, image = scene
     hint = np.array([np.sin(np.deg2rad(75.0)), 0.0, np.cos(np.deg2rad(75.0))])
     assert hinted_candidates(WorkImage.of(image), builtin_recipe("envelope"), MODEL, hint) == []
+
+
+def test_the_merged_contours_are_made_once_per_view(scene, monkeypatch):
+    """Asked for by the contour method's fallback and by the detection's second look, they are the
+    same candidates, made once."""
+    import vision.contour as contour
+
+    work = WorkImage.of(scene[1])
+    calls = []
+    real = contour._merged
+    monkeypatch.setattr(contour, "_merged", lambda *a: calls.append(1) or real(*a))
+    rec = builtin_recipe("tags")
+    first = contour.merged_candidates(work, rec)
+    assert contour.merged_candidates(work, rec) == first and len(calls) == 1

@@ -56,3 +56,11 @@ def test_float_copy_is_made_in_a_forked_child_too():
     if child.is_alive():
         child.kill()
     assert answered and recv.recv()
+
+
+def test_a_cached_result_is_made_once_per_key():
+    work = WorkImage.of(_image(40, 60))
+    made = []
+    first = work.cached(("a", 1), lambda: made.append(1) or [1, 2])
+    assert work.cached(("a", 1), lambda: made.append(1) or [3]) is first and made == [1]
+    assert work.cached(("a", 2), lambda: made.append(1) or [3]) == [3] and made == [1, 1]
