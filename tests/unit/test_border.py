@@ -122,18 +122,26 @@ def test_the_annulus_is_even_only_where_the_pose_puts_it_right(core):
     assert annulus_reason(image, MODEL, off, RO, RATIO, max_off=1.0) is None  # the limit is the caller's
 
 
+def _along_the_deep_side(pose, inner_radius, ring, depth, shape):
+    """Per pixel of an image of ``shape``, its distance (px) from the core's centre towards the
+    hole's deep side: where the rays through a ring of ``ring`` inner radii meet the tube's wall
+    deeper than ``depth`` (m), by ``pose``."""
+    c = MODEL.project(pose.center[None])[0]
+    pts = ring_points(pose, np.array([ring * inner_radius]), 120)
+    deep = MODEL.project(pts)[wall_depth(pose, inner_radius, pts) > depth] - c
+    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
+    yy, xx = np.mgrid[0:shape[0], 0:shape[1]]
+    return (xx - c[0]) * d[0] + (yy - c[1]) * d[1]
+
+
 def test_the_hole_check_leaves_out_the_angles_an_occluder_covers(core):
     """A bright shelf over the deep side of the hole (and the annulus beside it, under half of its
     angles): the covered angles are left out, so the hole shows dark where it is seen."""
     truth, image = core
     right = CirclePose(truth.translation, truth.rotation[:, 2])
-    c = MODEL.project(truth.translation[None])[0]
-    pts = ring_points(right, np.array([0.95 * RO * RATIO]), 120)
-    deep = MODEL.project(pts)[wall_depth(right, RO * RATIO, pts) > 0.012] - c
-    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
-    yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
+    along = _along_the_deep_side(right, RO * RATIO, 0.95, 0.012, image.shape)
     shelf = image.copy()
-    shelf[(xx - c[0]) * d[0] + (yy - c[1]) * d[1] > 0.2 * _border(truth, 0.085).axes_px[1] / 2] = 160
+    shelf[along > 0.2 * _border(truth, 0.085).axes_px[1] / 2] = 160
     assert dark_hole_share(shelf, MODEL, right, RO, RATIO, 0.1) > 0.9  # all samples: under a quarter
     assert hole_reason(shelf, MODEL, right, RO, RATIO, 0.1) is None
     assert "hole" in hole_reason(shelf, MODEL, right, RO / RATIO, RATIO, 0.1)  # a ring too far out still fails
@@ -144,12 +152,8 @@ def test_the_hole_check_of_a_strong_core_tells_an_occluder_as_bright_as_the_face
     cannot tell it, the winding it covers too (far brighter than the face) can."""
     truth, image = core
     right = CirclePose(truth.translation, truth.rotation[:, 2])
-    c = MODEL.project(truth.translation[None])[0]
-    pts = ring_points(right, np.array([0.95 * RO * RATIO]), 120)
-    deep = MODEL.project(pts)[wall_depth(right, RO * RATIO, pts) > 0.012] - c
-    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
-    yy, xx = np.mgrid[0:image.shape[0], 0:image.shape[1]]
-    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (_border(truth, 0.085).axes_px[1] / 2)
+    along = _along_the_deep_side(right, RO * RATIO, 0.95, 0.012, image.shape)
+    s = along / (_border(truth, 0.085).axes_px[1] / 2)
     post = image.copy()
     post[(s > 0.0) & (s < 1.0)] = 90  # a post across the deep side of the hole, the annulus and the winding
     assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1)
@@ -192,12 +196,7 @@ def test_a_shelf_over_the_deep_side_of_the_hole_does_not_pick_the_mirror_pose():
     poses = circle_poses(e, MODEL.K, ri)
     right = int(np.argmax([p.normal @ pose.normal for p in poses]))
     assert tube_choice(img, MODEL, poses, ri, thickness, 6.0) == right
-    c = MODEL.project(pose.center[None])[0]
-    pts = ring_points(pose, np.array([0.9 * ri]), 120)
-    deep = MODEL.project(pts)[wall_depth(pose, ri, pts) > thickness] - c
-    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
-    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
-    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (e.axes_px[1] / 2)
+    s = _along_the_deep_side(pose, ri, 0.9, thickness, img.shape) / (e.axes_px[1] / 2)
     for cover, expected in ((0.4, {right}), (0.6, {right, None}), (0.8, {right, None})):
         shelf = img.copy()
         shelf[s > 1.0 - cover] = 170
@@ -218,12 +217,7 @@ def test_a_post_as_bright_as_the_face_is_told_by_the_winding_it_covers():
     e = ellipse_from_conic(fit_direct(MODEL.project(ring_points(pose, np.array([ri]), 90))))
     poses = circle_poses(e, MODEL.K, ri)
     right = int(np.argmax([p.normal @ pose.normal for p in poses]))
-    c = MODEL.project(pose.center[None])[0]
-    pts = ring_points(pose, np.array([0.9 * ri]), 120)
-    deep = MODEL.project(pts)[wall_depth(pose, ri, pts) > thickness] - c
-    d = deep.mean(axis=0) / np.linalg.norm(deep.mean(axis=0))
-    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
-    s = ((xx - c[0]) * d[0] + (yy - c[1]) * d[1]) / (e.axes_px[1] / 2)
+    s = _along_the_deep_side(pose, ri, 0.9, thickness, img.shape) / (e.axes_px[1] / 2)
     post = img.copy()
     post[(s > 0.3) & (s < 1.5)] = 100.0
     assert tube_choice(post, MODEL, poses, ri, thickness, 6.0) == 1 - right
