@@ -31,6 +31,7 @@ from vision.ellipse import Ellipse, ellipse_from_conic, perimeter, sampson_dista
 from vision.fits import fit_direct, goodness
 from vision.gating import border_shape_reason
 from vision.recipes import Recipe
+from vision.refine import ellipse_change
 
 BLUR_SIGMAS = (0.0, 1.5, 3.0)  # px of the working copy, one per round of blurring
 ARCS = 16                 # pieces a contour is cut into for the trimmed fit
@@ -214,7 +215,5 @@ def _centred_inside(e: Ellipse, w: int, h: int) -> bool:
 
 def _same(a: Ellipse, b: Ellipse, ratio: float) -> bool:
     """Whether two candidates differ in centre and semi-axes by less than :data:`SAME_SHARE` of the
-    annulus width (``1 - ratio`` of the semi-minor axis): they refine to the same border."""
-    tol = SAME_SHARE * (1.0 - ratio) * min(a.axes_px[1], b.axes_px[1]) / 2.0
-    return (float(np.hypot(*np.subtract(a.center_px, b.center_px))) < tol
-            and bool(np.all(np.abs(np.subtract(a.axes_px, b.axes_px)) / 2.0 < tol)))
+    annulus width (:meth:`vision.ellipse.Ellipse.annulus_px`): they refine to the same border."""
+    return ellipse_change(a, b) < SAME_SHARE * min(a.annulus_px(ratio), b.annulus_px(ratio))

@@ -250,7 +250,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     why = border_shape_reason(candidate, recipe)  # a candidate may be either border
     if why:
         return None, why, None
-    gap = (1.0 - ratio) * candidate.axes_px[1] / 2.0
+    gap = candidate.annulus_px(ratio)
     window = float(np.clip(0.4 * gap, 2.0, 15.0)) if window_px is None else window_px
     ref = refine(image_f, camera, candidate, window)
     if ref is None and outside_in and not recipe.both_borders:  # it may lie between the borders: the outer one
@@ -530,8 +530,7 @@ def _untried(starts: list[Ellipse], recipe: Recipe, tried: list[Ellipse]) -> lis
     (appended to as it goes): a start that close refines as that one did."""
     out = []
     for e in starts:
-        gap = (1.0 - recipe.radius_ratio) * e.axes_px[1] / 2.0
-        if all(ellipse_change(e, t) >= GROW_MIN_MOVE * gap for t in tried):
+        if all(ellipse_change(e, t) >= GROW_MIN_MOVE * e.annulus_px(recipe.radius_ratio) for t in tried):
             out.append(e)
             tried.append(e)
     return out
@@ -542,7 +541,7 @@ def _grown(candidates: list[Ellipse], image_f: np.ndarray, recipe: Recipe, tried
     (:func:`vision.refine.outermost_ellipse`), of those not yet ``tried`` (:func:`_untried`)."""
     grown = []
     for cand in candidates:
-        g = outermost_ellipse(image_f, cand, GROW_REACH * (1.0 - recipe.radius_ratio) * cand.axes_px[1] / 2.0)
+        g = outermost_ellipse(image_f, cand, GROW_REACH * cand.annulus_px(recipe.radius_ratio))
         grown += [] if g is None else _untried([g], recipe, tried)
     return grown
 

@@ -42,6 +42,11 @@ class Ellipse:
         return Ellipse((float(c[0]), float(c[1])), (self.axes_px[0] * factor, self.axes_px[1] * factor),
                        self.angle_deg)
 
+    def annulus_px(self, ratio: float) -> float:
+        """The gap, px along the minor axis, between this border and its concentric partner of
+        ``ratio`` times its radius (the core's annulus width, for the radius ratio)."""
+        return (1.0 - ratio) * self.axes_px[1] / 2.0
+
     def axes_scaled(self, factor: float) -> "Ellipse":
         """The ellipse of the same centre and angle with both axes times ``factor`` (the concentric
         border's, for the radius ratio)."""

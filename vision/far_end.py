@@ -18,7 +18,8 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, plane_basis
-from vision.refine import normal_profiles, subpixel_offsets
+from vision.ellipse import unit_circle
+from vision.refine import normal_profiles, subpixel_offsets, windows_inside
 
 POINTS = 240
 HALF_WIDTH_PX = 30.0
@@ -35,8 +36,8 @@ def _visible_rims(poses: list[CirclePose], inner_radius: float, thickness: float
     far = centre + thickness * n
     basis = [plane_basis(m) for m in n]  # as ring_points takes them
     x, y = np.array([b[0] for b in basis]), np.array([b[1] for b in basis])
-    t = np.linspace(0, 2 * np.pi, POINTS, endpoint=False)
-    ring = np.cos(t)[None, :, None] * x[:, None, :] + np.sin(t)[None, :, None] * y[:, None, :]
+    cos_t, sin_t = unit_circle(POINTS)
+    ring = cos_t[None, :, None] * x[:, None, :] + sin_t[None, :, None] * y[:, None, :]
     rim = far[:, None, :] + inner_radius * ring
     # seen through the front hole: the ray to the rim point crosses the front face inside the inner circle
     depth = np.einsum("pj,pj->p", centre, n)[:, None] / np.einsum("pij,pj->pi", rim, n)
@@ -46,22 +47,30 @@ def _visible_rims(poses: list[CirclePose], inner_radius: float, thickness: float
     return np.concatenate([rim, far[:, None, :]], axis=1), through & facing
 
 
+def _rim_normals(camera: CameraModel, poses: list[CirclePose], inner_radius: float, thickness: float,
+                 half_width: float, shape: tuple[int, int]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per pose: its far rim's points (P, :data:`POINTS`, 2) px, their unit image directions towards
+    the wall (from the far rim's projected centre outwards, same shape), which of them show
+    (:func:`_visible_rims`) and which have their whole window of ``half_width`` px inside an image
+    of ``shape`` (P, :data:`POINTS`) bool each."""
+    rims, vis = _visible_rims(poses, inner_radius, thickness)
+    px = camera.project(rims.reshape(-1, 3)).reshape(len(poses), POINTS + 1, 2)
+    rim_px = px[:, :POINTS]
+    out = rim_px - px[:, POINTS:]
+    out /= np.linalg.norm(out, axis=2, keepdims=True)
+    inside = windows_inside(rim_px.reshape(-1, 2), out.reshape(-1, 2), -half_width, half_width, shape)
+    return rim_px, out, vis, inside.reshape(vis.shape)
+
+
 def far_rim_offsets(image: np.ndarray, camera: CameraModel, poses: list[CirclePose], inner_radius: float,
                     thickness: float) -> list[tuple[np.ndarray, np.ndarray] | None]:
     """Per pose of ``poses``: the offsets (px, > 0 towards the wall) of the strongest dark-to-lit step
     from its predicted far rim along the rim's visible part, and those steps' strength (grey levels per
     px); None when too little of that far rim shows. All poses are sampled in one pass."""
-    rims, vis = _visible_rims(poses, inner_radius, thickness)
-    px = camera.project(rims.reshape(-1, 3)).reshape(len(poses), POINTS + 1, 2)
-    rim_px, centre = px[:, :POINTS], px[:, POINTS:]
-    # the image direction towards the wall: from the far rim's projected centre outwards
-    out = rim_px - centre
-    out /= np.linalg.norm(out, axis=2, keepdims=True)
+    rim_px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, HALF_WIDTH_PX, image.shape)
     shows = vis.sum(axis=1) >= MIN_VISIBLE
-    h, w = image.shape
-    for end in (-HALF_WIDTH_PX, HALF_WIDTH_PX):  # a normal's window is in the image when both its ends are
-        e = rim_px + end * out
-        vis &= (e[..., 0] >= 1) & (e[..., 0] <= w - 2) & (e[..., 1] >= 1) & (e[..., 1] <= h - 2)
+    vis &= inside
     vis &= (shows & (vis.sum(axis=1) >= MIN_VISIBLE))[:, None]
     result: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(poses)
     if not vis.any():
@@ -172,24 +181,16 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     front border they pin the axis by the tube's length.
     """
     n = pose.normal
-    h, w = image.shape
     for half in SEARCH_WINDOWS_PX:
         e1, e2 = plane_basis(n)
-        poses = [CirclePose(pose.center, n)] + [CirclePose(pose.center, np.cos(TILT_STEP) * n + np.sin(TILT_STEP) * e)
-                                                for e in (e1, e2)]
-        rims, vis = _visible_rims(poses, inner_radius, thickness)
-        px = camera.project(rims.reshape(-1, 3)).reshape(3, POINTS + 1, 2)
-        rim = px[0, :POINTS]
-        out = rim - px[0, POINTS]
-        out /= np.linalg.norm(out, axis=1, keepdims=True)
-        sel = vis[0]
-        for end in (-half, half):  # whole windows inside the image (as normal_profiles keeps them)
-            e = rim + end * out
-            sel = sel & (e[:, 0] >= 1) & (e[:, 0] <= w - 2) & (e[:, 1] >= 1) & (e[:, 1] <= h - 2)
+        tilts = tilted_normals(n, np.full(2, TILT_STEP), np.array([0.0, np.pi / 2]))  # towards e1, e2
+        poses = [CirclePose(pose.center, m) for m in (n, *tilts)]
+        px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, half, image.shape)
+        sel = vis[0] & inside[0]  # whole windows inside the image (as normal_profiles keeps them)
         if sel.sum() < RIM_MIN_POINTS:
             return None
-        rim, out = rim[sel], out[sel]
-        J = np.stack([np.einsum("ij,ij->i", px[k, :POINTS][sel] - rim, out) for k in (1, 2)], axis=1) / TILT_STEP
+        rim, out = px[0][sel], out[0][sel]
+        J = np.stack([np.einsum("ij,ij->i", px[k][sel] - rim, out) for k in (1, 2)], axis=1) / TILT_STEP
         _, _, offsets, d = normal_profiles(image, rim, out, half, BLUR_PX)
         d = _along_rim(d, np.nonzero(sel)[0])
         rows = np.arange(len(d))

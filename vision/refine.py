@@ -69,6 +69,19 @@ def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int
     return normal_profiles(image, base, normal, half_width, 1.0)
 
 
+def windows_inside(base: np.ndarray, normal: np.ndarray, lo: float, hi: float, shape: tuple[int, int]
+                   ) -> np.ndarray:
+    """Which normals' windows, from ``lo`` to ``hi`` px along the unit ``normal`` (K, 2) through
+    ``base`` (K, 2) px, lie inside an image of ``shape`` (with the 1 px bilinear sampling needs):
+    (K,) bool."""
+    h, w = shape
+    ok = np.ones(len(base), dtype=bool)
+    for end in (lo, hi):
+        x, y = base[:, 0] + normal[:, 0] * end, base[:, 1] + normal[:, 1] * end
+        ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
+    return ok
+
+
 def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, half_width: float,
                     sigma_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derivative profiles along the unit ``normal`` (K, 2) through the points ``base`` (K, 2) px.
@@ -83,17 +96,13 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
         The points and normals whose whole profile lies inside the image, the sample offsets along
         the normal, px, and the intensity derivative along it, grey levels per px.
     """
-    h, w = image.shape
     offsets = np.arange(-half_width, half_width + 1e-9, STEP_PX)
     # one coordinate at a time: (K, M) arrays, not a (K, M, 2) broadcast with its short inner loop
     mx = np.multiply.outer(normal[:, 0], offsets)
     mx += base[:, 0, None]
     my = np.multiply.outer(normal[:, 1], offsets)
     my += base[:, 1, None]
-    ok = np.ones(len(base), dtype=bool)
-    for end in (0, -1):
-        x, y = mx[:, end], my[:, end]
-        ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
+    ok = windows_inside(base, normal, offsets[0], offsets[-1], image.shape)
     if not ok.all():
         base, normal, mx, my = base[ok], normal[ok], mx[ok], my[ok]
     if len(base) == 0:
