@@ -163,7 +163,7 @@ def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: 
         high = float(np.percentile(mag, pct))
         if high <= 1.0:
             continue
-        canny = cv2.Canny(gx16, gy16, 0.4 * high, high, L2gradient=True)
+        canny = cv2.Canny(gx16, gy16, _canny_l2_threshold(0.4 * high), _canny_l2_threshold(high), L2gradient=True)
         closed = cv2.morphologyEx(canny, cv2.MORPH_CLOSE, kernel)
         skel = skeletonize(closed > 0)
         frags = _fragments(skel, min_length)
@@ -179,6 +179,16 @@ def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: 
     tangent = np.arctan2(gy[v, u], gx[v, u]) + np.pi / 2  # gradient is normal to the edge
     tangent = (tangent + np.pi / 2) % np.pi - np.pi / 2
     return EdgeMap(skel, frags, pts, tangent)
+
+
+def _canny_l2_threshold(t: float) -> float:
+    """``t`` as OpenCV's L2 Canny takes it whatever its thread count: ``sqrt(floor(t**2) + 0.5)``.
+
+    With a fractional ``t`` its one-thread path gave other edges (and other detections) than its
+    parallel path, whose edges are those at ``sqrt(floor(t**2))`` (measured, OpenCV 4.14). Given so,
+    both paths give the parallel path's edges, on any machine.
+    """
+    return float(np.sqrt(np.floor(t * t) + 0.5))
 
 
 def _fragments(skel: np.ndarray, min_length: float) -> list[np.ndarray]:

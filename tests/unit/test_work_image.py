@@ -64,3 +64,22 @@ def test_a_cached_result_is_made_once_per_key():
     first = work.cached(("a", 1), lambda: made.append(1) or [1, 2])
     assert work.cached(("a", 1), lambda: made.append(1) or [3]) is first and made == [1]
     assert work.cached(("a", 2), lambda: made.append(1) or [3]) == [3] and made == [1, 1]
+
+
+def test_edges_do_not_depend_on_opencvs_thread_count():
+    import cv2
+
+    from vision.edges import extract_edges
+
+    rng = np.random.default_rng(7)
+    small = cv2.GaussianBlur(rng.integers(0, 256, size=(480, 640)).astype(np.uint8), (0, 0), 8.0)
+    small = cv2.normalize(small, None, 0, 255, cv2.NORM_MINMAX)
+    threads = cv2.getNumThreads()
+    try:
+        skeletons = []
+        for n in (1, 2):
+            cv2.setNumThreads(n)
+            skeletons.append(extract_edges(small, 1.0, 10.0, 10_000).skeleton)  # every percentile tried
+    finally:
+        cv2.setNumThreads(threads)
+    assert skeletons[0].any() and np.array_equal(skeletons[0], skeletons[1])
