@@ -109,6 +109,9 @@ HOLE_RATIO = 0.3      # a hole sample is dark when below this share of the annul
 MIN_DARK_SHARE = 0.12  # of the deep-looking hole samples (in the image) that are dark
 DEEP_M = 0.012         # a ray meeting the tube wall deeper than this (m) sees it dark
 MIN_DEEP_SAMPLES = 60
+UNSEEN_HOLE_WINDING_MIN = 1.2  # winding over annulus where the hole's deep side is out of the image: a border
+                               # taken 4-12 mm out gives <= 1.03 (1337 paper and tag views), the true one passes
+                               # on 90 % of the tag views
 
 
 def _ring_samples(image: np.ndarray, pose: CirclePose, radii: np.ndarray, camera: CameraModel,
@@ -169,8 +172,17 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
     enough others remain; for a ``strong`` core (its winding far brighter than its face) so are the
     angles where the winding beside it does not look like the winding (an occluder as bright as
     the face).
+
+    Where too little of the hole's deep side is in the image (a close-up with the core partly out
+    of frame shows only the lit wall near the front), a ``strong`` core's border is told by the
+    winding instead: it must be at least :data:`UNSEEN_HOLE_WINDING_MIN` times as bright as the
+    annulus (:func:`winding_reason`), and a border taken one ring too far out puts the winding
+    itself where the annulus should be.
     """
     share = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness, strong)
+    if share is None and strong and winding_reason(image, camera, pose, outer_radius, ratio,
+                                                   UNSEEN_HOLE_WINDING_MIN, None) is None:
+        return None  # the hole's deep side is out of the image; the winding tells the border instead
     if share is None:
         return "too little of the core in the image to see its hole"
     if share < MIN_DARK_SHARE:

@@ -223,3 +223,17 @@ def test_a_post_as_bright_as_the_face_is_told_by_the_winding_it_covers():
     assert tube_choice(post, MODEL, poses, ri, thickness, 6.0) == 1 - right
     assert tube_choice(post, MODEL, poses, ri, thickness, 6.0, ro) in {right, None}
     assert tube_choice(img, MODEL, poses, ri, thickness, 6.0, ro) == right
+
+
+def test_a_strong_core_whose_holes_deep_side_is_out_of_frame_is_told_by_its_winding():
+    """A tag core close up with its centre near the image's left edge and the hole's deep side out of
+    frame: the hole in view is all near the lit wall, so the dark hole cannot be seen; a strong core's
+    border is then told by the winding far brighter than the annulus, which a ring too far out lacks."""
+    ro, ratio, thickness = 0.083, 0.158 / 0.166, 0.03
+    truth = _view(0.45, 25.0, np.pi, (-0.13, 0.0))
+    image = draw_core(truth, np.random.default_rng(7), outer=0.166, inner=0.158).astype(np.float32)
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    assert dark_hole_share(image, MODEL, right, ro, ratio, thickness, strong=True) is None
+    assert hole_reason(image, MODEL, right, ro, ratio, thickness, strong=True) is None
+    assert "too little" in hole_reason(image, MODEL, right, ro, ratio, thickness)  # a faint core's: no winding
+    assert "too little" in hole_reason(image, MODEL, right, ro / ratio, ratio, thickness, strong=True)  # ring out
