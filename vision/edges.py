@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from skimage.morphology import skeletonize
 
+from vision.fits import percentile
 from vision.recipes import Recipe
 
 WORK_ROWS = 480
@@ -160,7 +161,7 @@ def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: 
     gx16, gy16 = gx.astype(np.int16), gy.astype(np.int16)
     best = None
     for pct in _PERCENTILES:
-        high = float(np.percentile(mag, pct))
+        high = float(percentile(mag, pct))
         if high <= 1.0:
             continue
         canny = cv2.Canny(gx16, gy16, _canny_l2_threshold(0.4 * high), _canny_l2_threshold(high), L2gradient=True)
@@ -194,16 +195,19 @@ def _canny_l2_threshold(t: float) -> float:
 def _fragments(skel: np.ndarray, min_length: float) -> list[np.ndarray]:
     """Cut the skeleton at junction pixels (more than two neighbours); pieces of >= ``min_length`` px."""
     s = skel.astype(np.uint8)
-    neighbours = cv2.filter2D(s, -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT) - s
-    cut = (s > 0) & (neighbours <= 2)
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(cut.astype(np.uint8), connectivity=8)
-    area = stats[:, cv2.CC_STAT_AREA]
+    neighbours = cv2.boxFilter(s, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) - s
+    cut = ((s > 0) & (neighbours <= 2)).astype(np.uint8)
+    _, labels = cv2.connectedComponents(cut, connectivity=8)
+    found = cv2.findNonZero(cut)  # the labelled pixels, (u, v) in row-major order
+    if found is None:
+        return []
+    u, v = found[:, 0, 0], found[:, 0, 1]
+    lab = labels[v, u]
+    area = np.bincount(lab)
     keep = 1 + np.flatnonzero(area[1:] >= min_length)
     keep = keep[np.argsort(-area[keep], kind="stable")][:_MAX_FRAGMENTS]
     if not keep.size:
         return []
-    v, u = np.nonzero(cut)  # the labelled pixels
-    lab = labels[v, u]
     order = np.argsort(lab, kind="stable")
     u, v, lab = u[order], v[order], lab[order]
     starts = np.searchsorted(lab, keep)

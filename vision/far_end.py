@@ -19,6 +19,7 @@ import numpy as np
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, plane_basis
 from vision.ellipse import unit_circle
+from vision.fits import median, percentile
 from vision.refine import normal_profiles, subpixel_offsets, windows_inside
 
 POINTS = 240
@@ -196,9 +197,11 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         rows = np.arange(len(d))
         k = np.clip(np.argmax(d, axis=1), 1, d.shape[1] - 2)
         step, strength = subpixel_offsets(d, rows, k, offsets), d[rows, k]
-        strong = strength > MIN_STRENGTH_REL * np.percentile(strength, 80)
-        med = np.median(step[strong])
-        spread = STEP_SPREAD * 1.4826 * np.median(np.abs(step[strong] - med))
+        strong = strength > MIN_STRENGTH_REL * percentile(strength, 80)
+        if not strong.any():
+            return None
+        med = median(step[strong])
+        spread = STEP_SPREAD * 1.4826 * median(np.abs(step[strong] - med))
         near = strong & (np.abs(step - med) < max(STEP_NEAR_PX, spread))
         if near.sum() < RIM_MIN_POINTS:
             return None

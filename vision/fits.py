@@ -258,6 +258,24 @@ def median(x: np.ndarray) -> float:
     return float((p[h - 1] + p[h]) / 2)
 
 
+def percentile(x: np.ndarray, pct: float) -> np.floating:
+    """:func:`numpy.percentile`'s value (linear interpolation) of the finite float array ``x`` (any
+    shape, not empty), to the last bit, at a third of its cost on large arrays and without its
+    overhead on small ones: NumPy partitions round four indices (the extremes and both neighbours),
+    this round one, the upper neighbour being the smallest value above it."""
+    flat = x.ravel()
+    t = flat.dtype.type  # NumPy computes the index and the interpolation in the values' precision
+    at = t(flat.size - 1) * (t(pct) / t(100))
+    if at >= flat.size - 1:
+        return flat.max()
+    lo = int(np.floor(at))
+    gamma = at - t(lo)
+    part = np.partition(flat, lo)
+    below, above = part[lo], part[lo + 1:].min()
+    diff = above - below
+    return above - diff * (t(1) - gamma) if gamma >= 0.5 else below + diff * gamma
+
+
 def row_medians(x: np.ndarray) -> np.ndarray:
     """Medians (K,) of the rows of the finite 2-D array ``x`` (K, M): :func:`numpy.median`'s values
     along ``axis=1``, from a sort of the rows (for short rows faster than its partition)."""

@@ -25,6 +25,7 @@ VOTE_POINTS = 1200         # of them, the voters
 SEEDS = 300                # first points tried per search
 PARTNERS = 3               # partners kept per seed
 PAIR_TANGENT = np.deg2rad(8.0)   # tangents of the two ends within this of each other and of the axis normal
+SIN_PAIR_TANGENT = np.sin(PAIR_TANGENT) + 1e-9  # a pair whose |sine| to the normal is above this is out of it
 MIN_VOTE_RATE = 0.35       # of the perimeter's points (at the voters' point density)
 MIN_VOTE_RATE_FAINT = 0.28  # for reels whose both borders must refine (the outer envelope): its inner
                             # border shows on little more than half its perimeter beside the lit tube
@@ -66,6 +67,8 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     counts = hi - lo
     ring = np.tile(order, 3)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()  # contiguous: gathers from 1-D arrays are the cheap ones
+    xs, ys, normal = x[s], y[s], tangent[s] + np.pi / 2  # the seeds' own, gathered per partner below
+    cos_n, sin_n = np.cos(normal), np.sin(normal)
     # seeds in blocks of about BLOCK partners (cache-sized temporaries), in order
     runs = (np.cumsum(counts) - counts) // BLOCK
     bounds = np.concatenate([[0], np.flatnonzero(np.diff(runs)) + 1, [len(s)]])
@@ -74,24 +77,34 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
         c = counts[a0:a1]
         bi = np.repeat(np.arange(a0, a1), c)
         pj = ring[np.repeat(lo[a0:a1], c) + np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)]
-        dx, dy = x[pj] - x[s[bi]], y[pj] - y[s[bi]]
-        dist2 = dx * dx + dy * dy
+        dx, dy = x[pj], y[pj]
+        dx -= xs[bi]
+        dy -= ys[bi]
+        dist2 = dx * dx
+        dist2 += dy * dy
         ok = np.flatnonzero((dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2))
         bi, pj, dx, dy = bi[ok], pj[ok], dx[ok], dy[ok]
         near += bi.size
-        keep = _angle_diff(np.arctan2(dy, dx), tangent[s[bi]] + np.pi / 2) <= PAIR_TANGENT
+        # the angle test proper only where the sine of the angle to the normal does not refuse the pair
+        # already (with a margin far above its rounding)
+        maybe = np.flatnonzero(np.abs(dx * sin_n[bi] - dy * cos_n[bi]) <= SIN_PAIR_TANGENT * np.sqrt(dist2[ok]))
+        bi, pj = bi[maybe], pj[maybe]
+        keep = _angle_diff(np.arctan2(dy[maybe], dx[maybe]), normal[bi]) <= PAIR_TANGENT
         kept.append((bi[keep], pj[keep]))
     if near == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     bi, pj = np.concatenate([b for b, _ in kept]), np.concatenate([p for _, p in kept])
-    first = np.lexsort((pj, bi))  # seed by seed, partners by index: the order the sampling below sees
+    # seed by seed, partners by index: the order the sampling below sees (bi is in order already and
+    # each (seed, partner) is one key, so one sort of the keys is the two-key sort)
+    first = np.argsort(bi * n + pj)
     bi, pj = bi[first], pj[first]
     # at most PARTNERS per seed, chosen at random
     order = rng.permutation(bi.size)
     bi, pj = bi[order], pj[order]
     srt = np.argsort(bi, kind="stable")
     rank = np.empty(bi.size, dtype=np.int64)
-    _, start = np.unique(bi[srt], return_index=True)
+    grouped = bi[srt]
+    start = np.flatnonzero(np.concatenate([[True], grouped[1:] != grouped[:-1]]))
     counts = np.diff(np.append(start, bi.size))
     rank[srt] = np.arange(bi.size) - np.repeat(start, counts)
     sel = rank < PARTNERS
@@ -113,20 +126,36 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
 def _vote_block(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray, vdens: float,
                 aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_vote` of one block of pairs."""
+    # (P, V) temporaries reused in place where a value is done with (the same arithmetic, less memory traffic)
     c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
     qx = voters[None, :, 0] - centre[:, 0, None]
     qy = voters[None, :, 1] - centre[:, 1, None]
-    x = c * qx + sn * qy
-    y = -sn * qx + c * qy
-    u2 = (x / a[:, None]) ** 2
-    valid = (u2 < 0.9) & (x * x + y * y <= (a * a)[:, None])
-    b = np.sqrt(y * y / np.maximum(1.0 - u2, 1e-9))
+    x = c * qx
+    x += sn * qy
+    y = c * qy
+    y -= sn * qx
+    u2 = x / a[:, None]
+    u2 *= u2
+    valid = u2 < 0.9
+    x *= x
+    y *= y
+    x += y  # squared distance from the centre
+    valid &= x <= (a * a)[:, None]
+    np.subtract(1.0, u2, out=u2)
+    np.maximum(u2, 1e-9, out=u2)
+    b = np.divide(y, u2, out=y)
+    np.sqrt(b, out=b)
     lo = aspect_range[0] * a
     nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / BIN_PX)) + 3
-    idx = np.floor((b - lo[:, None]) / BIN_PX).astype(np.int64)
-    valid &= (idx >= 0) & (b <= aspect_range[1] * a[:, None] + BIN_PX) & (idx < nb - 1)
-    rows = np.broadcast_to(np.arange(len(a))[:, None], idx.shape)
-    acc = np.bincount((rows[valid] * nb + idx[valid]), minlength=len(a) * nb).reshape(len(a), nb).astype(float)
+    valid &= b <= aspect_range[1] * a[:, None] + BIN_PX
+    idx = np.subtract(b, lo[:, None], out=qx)
+    idx /= BIN_PX
+    np.floor(idx, out=idx)  # the bin, integer-valued
+    valid &= (idx >= 0) & (idx < nb - 1)
+    at = np.flatnonzero(valid)
+    acc = np.bincount(at // valid.shape[1] * nb + idx.ravel()[at].astype(np.int64),
+                      minlength=len(a) * nb).reshape(len(a), nb)
+    acc = acc.astype(float)
     acc = acc[:, :-1] + acc[:, 1:]  # two-bin window: a peak split between bins
     k = np.argmax(acc, axis=1)
     votes = acc[np.arange(len(a)), k]

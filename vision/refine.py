@@ -97,22 +97,25 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
         the normal, px, and the intensity derivative along it, grey levels per px.
     """
     offsets = np.arange(-half_width, half_width + 1e-9, STEP_PX)
+    ok = windows_inside(base, normal, offsets[0], offsets[-1], image.shape)
+    if not ok.all():
+        base, normal = base[ok], normal[ok]
+    if len(base) == 0:
+        return base, normal, offsets, np.zeros((0, offsets.size))
     # one coordinate at a time: (K, M) arrays, not a (K, M, 2) broadcast with its short inner loop
     mx = np.multiply.outer(normal[:, 0], offsets)
     mx += base[:, 0, None]
     my = np.multiply.outer(normal[:, 1], offsets)
     my += base[:, 1, None]
-    ok = windows_inside(base, normal, offsets[0], offsets[-1], image.shape)
-    if not ok.all():
-        base, normal, mx, my = base[ok], normal[ok], mx[ok], my[ok]
-    if len(base) == 0:
-        return base, normal, offsets, np.zeros((0, offsets.size))
     prof = cv2.remap(image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
-    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3).astype(np.float64)
-    deriv = np.empty_like(prof)  # numpy.gradient's central differences, one-sided at the ends
-    deriv[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2.0 * STEP_PX)
-    deriv[:, 0] = (prof[:, 1] - prof[:, 0]) / STEP_PX
-    deriv[:, -1] = (prof[:, -1] - prof[:, -2]) / STEP_PX
+    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3)
+    # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64
+    deriv = np.empty(prof.shape)
+    np.subtract(prof[:, 2:], prof[:, :-2], out=deriv[:, 1:-1], dtype=np.float64)
+    deriv[:, 1:-1] /= 2.0 * STEP_PX
+    for end, (a, b) in ((0, (1, 0)), (-1, (-1, -2))):
+        np.subtract(prof[:, a], prof[:, b], out=deriv[:, end], dtype=np.float64)
+        deriv[:, end] /= STEP_PX
     return base, normal, offsets, deriv
 
 

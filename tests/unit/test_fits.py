@@ -5,7 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, sampson_distance
-from vision.fits import fit_bookstein, fit_direct, fit_geometric, fit_trace, goodness, median, robust_fit
+from vision.fits import (fit_bookstein, fit_direct, fit_geometric, fit_trace, goodness, median, percentile,
+                         robust_fit)
 
 ellipses = st.builds(
     lambda cx, cy, a, asp, ang: Ellipse((cx, cy), (a, a * asp), ang),
@@ -87,3 +88,13 @@ def test_goodness_and_robust_fit_reject_outliers():
 def test_median_is_numpys(n):
     x = np.random.default_rng(n).normal(size=n)
     assert median(x) == float(np.median(x))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("n", [1, 2, 7, 150, 307_200])
+def test_percentile_is_numpys_to_the_last_bit(dtype, n):
+    x = (np.random.default_rng(n).gamma(1.5, 8.0, size=n)).astype(dtype)
+    x[: n // 3] = np.round(x[: n // 3])  # ties, as an image's gradient magnitudes have
+    for pct in (0.0, 50.0, 78.0, 80.0, 85.0, 90.0, 94.0, 97.0, 99.99, 100.0):
+        got, want = percentile(x.reshape(-1, 1) if n % 2 else x, pct), np.percentile(x, pct)
+        assert got == want and np.asarray(got).dtype == np.asarray(want).dtype

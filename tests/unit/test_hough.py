@@ -82,3 +82,35 @@ def test_vote_in_blocks_is_the_vote_of_all_pairs_at_once():
     whole = hough._vote_block(centre, a, th, voters, 0.8, (0.7, 1.0))
     assert np.array_equal(blocks[0], whole[0]) and np.array_equal(blocks[1], whole[1])
     assert blocks[0].max() > 0.5  # the true ellipse's pairs do collect votes
+
+
+def _plain_vote(centre, a, th, voters, vdens, aspect_range):
+    """The vote as the formulas read (each temporary its own array): what the in-place one must give."""
+    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+    qx, qy = voters[None, :, 0] - centre[:, 0, None], voters[None, :, 1] - centre[:, 1, None]
+    x, y = c * qx + sn * qy, -sn * qx + c * qy
+    u2 = (x / a[:, None]) ** 2
+    valid = (u2 < 0.9) & (x * x + y * y <= (a * a)[:, None])
+    b = np.sqrt(y * y / np.maximum(1.0 - u2, 1e-9))
+    lo = aspect_range[0] * a
+    nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / hough.BIN_PX)) + 3
+    idx = np.floor((b - lo[:, None]) / hough.BIN_PX).astype(np.int64)
+    valid &= (idx >= 0) & (b <= aspect_range[1] * a[:, None] + hough.BIN_PX) & (idx < nb - 1)
+    rows = np.broadcast_to(np.arange(len(a))[:, None], idx.shape)
+    acc = np.bincount(rows[valid] * nb + idx[valid], minlength=len(a) * nb).reshape(len(a), nb).astype(float)
+    acc = acc[:, :-1] + acc[:, 1:]
+    k = np.argmax(acc, axis=1)
+    bb = lo + (k + 1.0) * hough.BIN_PX
+    return acc[np.arange(len(a)), k] / (0.8 * vdens * hough.perimeter(a, bb)), bb
+
+
+def test_vote_is_the_plain_formulas_to_the_last_bit():
+    rng = np.random.default_rng(6)
+    t = rng.uniform(0.0, 2.0 * np.pi, 400)
+    voters = np.column_stack([200.0 + 90.0 * np.cos(t), 150.0 + 70.0 * np.sin(t)]) + rng.normal(0.0, 0.5, (400, 2))
+    voters = np.vstack([voters, rng.uniform(0.0, 400.0, (200, 2))])
+    centre = np.array([200.0, 150.0]) + rng.normal(0.0, 3.0, (50, 2))
+    a, th = rng.uniform(60.0, 120.0, 50), rng.uniform(0.0, np.pi, 50)
+    got, want = hough._vote_block(centre, a, th, voters, 0.8, (0.7, 1.0)), _plain_vote(centre, a, th, voters, 0.8,
+                                                                                       (0.7, 1.0))
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and got[0].max() > 0.1

@@ -83,3 +83,18 @@ def test_edges_do_not_depend_on_opencvs_thread_count():
     finally:
         cv2.setNumThreads(threads)
     assert skeletons[0].any() and np.array_equal(skeletons[0], skeletons[1])
+
+
+def test_fragments_are_the_skeletons_pieces_between_junctions_longest_first():
+    from vision.edges import _fragments
+
+    skel = np.zeros((60, 80), bool)
+    skel[10, 5:45] = True    # a line of 40 px ...
+    skel[11:40, 25] = True   # ... with a branch of 29 px down from its middle: a junction at (10, 25)
+    skel[50, 60:75] = True   # a separate piece of 15 px
+    skel[55, 2:4] = True     # and a speck
+    frags = _fragments(skel, 10.0)
+    assert [len(f) for f in frags] == [28, 19, 18, 15]  # junction's neighbours cut too; the speck left out
+    pieces = {(int(f[:, 0].min()), int(f[:, 1].min()), len(f)) for f in frags}
+    assert pieces == {(25, 12, 28), (5, 10, 19), (27, 10, 18), (60, 50, 15)}
+    assert all(f.dtype == np.float64 and skel[f[:, 1].astype(int), f[:, 0].astype(int)].all() for f in frags)
