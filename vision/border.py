@@ -222,7 +222,8 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     return None
 
 
-COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check)
+COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check;
+               # for the annulus check, where the winding just outside is that dark too)
 SATURATED = 254.0  # grey level of a mono8 image's clipped white
 
 
@@ -230,6 +231,32 @@ ANNULUS_BAND = FACE_BAND  # an annulus sample off its median by more than this s
 ANNULUS_MAX_OFF = 0.15    # of the angles in the image (a faint outer border)
 ANNULUS_MAX_OFF_STRONG = 0.4  # with two strong borders only a grossly misplaced annulus is refused
                               # (shading and occluders alone reach ~30 % there)
+OUTSIDE_RINGS = np.array([1.05, 1.1, 1.15])  # of the outer radius: the winding just outside the core
+MIN_UNCOVERED = 0.6  # of the annulus's angles in the image, left when the covered ones are left out (the
+                     # median's face level bounds the covered ones below half; seen: up to a third)
+
+
+def covered_angles(annulus: np.ndarray, outside: np.ndarray, level: float) -> np.ndarray:
+    """Which angles a dark occluder from outside the core covers: the runs of neighbouring angles
+    whose ``annulus`` (n,) is below :data:`COVERED` of ``level`` in which, at some angle, the winding
+    just ``outside`` (n,) is that dark too (NaN: outside the image). The angles wrap round.
+
+    An occluder crossing the core (a post, a strap) darkens the annulus and, where it comes in, the
+    winding beside it; along a run it may lie tangent to the annulus, clear of the winding. A border
+    merged with the inner one puts the annulus into the dark hole but its outside on the lit face.
+
+    Returns
+    -------
+    ndarray (n,) bool
+    """
+    dark = np.isfinite(annulus) & (np.nan_to_num(annulus, nan=np.inf) < COVERED * level)
+    if dark.all():
+        return dark & bool(np.any(np.nan_to_num(outside, nan=np.inf) < COVERED * level))
+    start = int(np.argmin(dark))  # a clear angle: the runs start after it
+    d = np.roll(dark, -start)
+    o = np.roll(np.nan_to_num(outside, nan=np.inf) < COVERED * level, -start)
+    run = np.cumsum(~d)  # one label per run of dark angles (that of the clear angle before it)
+    return np.roll(d & np.isin(run, run[d & o]), start)
 
 
 def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
@@ -241,16 +268,21 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     image may be off its median by more than :data:`ANNULUS_BAND` of it. An ellipse
     that follows the outer border on one side and the inner one on the other (the borders merged
     where the annulus is thin) puts part of the "annulus" on the tube's lit inner wall or into the
-    dark hole, and fails.
+    dark hole, and fails. The angles a dark occluder from outside covers (:func:`covered_angles`)
+    are left out, as long as :data:`MIN_UNCOVERED` of them remain.
     """
     ri = ratio * outer_radius
     gap = outer_radius - ri
     per_angle = np.median(_ring_samples(image, pose, ri + gap * np.array([0.35, 0.5, 0.65]), camera), axis=0)
-    per_angle = per_angle[np.isfinite(per_angle)]
-    if per_angle.size < 45:
+    outside = np.median(_ring_samples(image, pose, OUTSIDE_RINGS * outer_radius, camera), axis=0)
+    seen = np.isfinite(per_angle)
+    if seen.sum() < 45:
         return "too little of the core's annulus in the image"
-    mid = float(np.median(per_angle))
-    off = float(np.mean(np.abs(per_angle - mid) > ANNULUS_BAND * mid))
+    mid = float(np.median(per_angle[seen]))
+    clear = seen & ~covered_angles(per_angle, outside, mid)
+    if clear.sum() < MIN_UNCOVERED * seen.sum():
+        return f"the core's annulus is covered at {1 - clear.sum() / seen.sum():.0%} of the angles"
+    off = float(np.mean(np.abs(per_angle[clear] - mid) > ANNULUS_BAND * mid))
     if off > max_off:
         return f"the core's annulus is uneven at {off:.0%} of the angles (a border is off)"
     return None

@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.border import (_ring_samples, annulus_reason, border_evidence, dark_hole_share, hole_reason,
-                           partner_ellipse, winding_reason)
+from vision.border import (_ring_samples, annulus_reason, border_evidence, covered_angles, dark_hole_share,
+                           hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -120,6 +120,33 @@ def test_the_annulus_is_even_only_where_the_pose_puts_it_right(core):
     off = CirclePose(truth.translation + shift, truth.rotation[:, 2])
     assert "annulus" in annulus_reason(image, MODEL, off, RO, RATIO)
     assert annulus_reason(image, MODEL, off, RO, RATIO, max_off=1.0) is None  # the limit is the caller's
+
+
+def test_a_dark_post_across_the_annulus_is_an_occluder_not_an_uneven_annulus(core):
+    """A dark strap across the core covers about a third of the annulus's angles and the winding where it
+    comes in: those angles are left out, so the right pose passes and a misplaced one still fails."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    strapped = _strapped(image, truth).astype(np.float32)
+    assert annulus_reason(strapped, MODEL, right, RO, RATIO) is None
+    off = CirclePose(truth.translation + 0.003 * truth.rotation[:, 0], truth.rotation[:, 2])
+    assert "uneven" in annulus_reason(strapped, MODEL, off, RO, RATIO)
+    wide = _strapped(image, truth, width_px=280).astype(np.float32)  # 45 % of the annulus covered
+    assert "covered" in annulus_reason(wide, MODEL, right, RO, RATIO)
+
+
+def test_only_dark_runs_the_winding_outside_shares_are_covered():
+    level = 100.0
+    annulus = np.full(12, 100.0)
+    outside = np.full(12, 100.0)
+    annulus[[11, 0, 1, 2]] = 10.0   # a run over the wrap-round, dark outside at one end only (a post
+    outside[11] = 10.0              # lying along the annulus)
+    annulus[[5, 6]] = 10.0          # a run into the hole: the outside is the lit face
+    annulus[8], outside[8] = np.nan, 10.0  # outside the image
+    covered = covered_angles(annulus, outside, level)
+    assert covered.tolist() == [True, True, True] + [False] * 8 + [True]
+    assert not covered_angles(np.full(4, 10.0), np.full(4, 100.0), level).any()
+    assert covered_angles(np.full(4, 10.0), np.array([100.0, 10.0, 100.0, 100.0]), level).all()
 
 
 def _along_the_deep_side(pose, inner_radius, ring, depth, shape):
