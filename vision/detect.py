@@ -11,9 +11,10 @@ border refined too, the circle pose solved (closed form, then fitted to both bor
 faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius
 free, the inner one only where it is clear of the lit tube wall, or, where the tube's far end shows
 clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
-axis) and gated: recipe ranges, fit, pose uncertainty, axis against the hint, the dark hole inside
-the inner border, an evenly lit annulus (strictly for faint outer borders), the winding's look and,
-for faint outer borders, the tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
+axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
+image), pose uncertainty, axis against the hint, the dark hole inside the inner border, an evenly lit
+annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
+tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
 for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
 on scattered edge points off the borders' arcs, and the outer border's own axis must agree with the
 two borders'. A faint border's candidate that does not settle under the refinement is refined as the
@@ -51,7 +52,7 @@ from vision.ellipse import Ellipse
 from vision.faint import refine_faint
 from vision.far_end import far_end_reason, far_rim_points
 from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
-                           select_one, shape_reason, spread_reason)
+                           seen_support, select_one, shape_reason, spread_reason)
 from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
@@ -260,7 +261,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         ref = refine_faint(image_f, camera, candidate, window)
     if ref is None:
         return None, "no ellipse on the full-resolution edges", None
-    why = fit_reason(ref.residual_px, ref.support, recipe)
+    why = fit_reason(ref.residual_px, seen_support(ref.image, ref.support, image_f.shape), recipe)
     if why:
         return None, why, None
     # the choice between the two solutions does not depend on the radius (it only scales the centre)
@@ -282,7 +283,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)))
     else:
         other = refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
-    if other is not None and (other.residual_px > recipe.max_residual_px or other.support < PARTNER_SUPPORT):
+    if other is not None and (other.residual_px > recipe.max_residual_px
+                              or seen_support(other.image, other.support, image_f.shape) < PARTNER_SUPPORT):
         other = None
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
     faint_fit, pinned = None, False

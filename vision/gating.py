@@ -2,10 +2,10 @@
 
 After the reactor paper's checks: each candidate must lie inside the recipe (major axis of the
 outer border, aspect ratio, rotation), fit its edge points well (RMS residual, support round the
-perimeter), give a pose that the fit's uncertainty moves by little and that does not rest on
-scattered edge points off the border's arcs, and have its axis within a few degrees of the hint;
-of the candidates that pass, exactly one core may remain (duplicates of the same core, found from
-both borders or by several fragments, count once). Each check gives a reason when it fails.
+part of the perimeter in the image), give a pose that the fit's uncertainty moves by little and that
+does not rest on scattered edge points off the border's arcs, and have its axis within a few degrees
+of the hint; of the candidates that pass, exactly one core may remain (duplicates of the same core,
+found from both borders or by several fragments, count once). Each check gives a reason when it fails.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import pinocchio as pin
 
 from vision.ellipse import Ellipse
 from vision.recipes import Recipe
+from vision.refine import NORMALS, windows_inside
 
 SAME_CORE_M = 0.003           # two accepted poses closer than this (and SAME_CORE_RAD) are one core
 SAME_CORE_RAD = np.deg2rad(2.0)
@@ -60,6 +61,20 @@ def border_shape_reason(candidate: Ellipse, recipe: Recipe) -> str | None:
     if as_outer is None:
         return None
     return as_outer if shape_reason(candidate.axes_scaled(1.0 / recipe.radius_ratio), recipe) else None
+
+
+MIN_IN_IMAGE = 0.5  # share of a border's normals in the image for its support to count over that part alone
+                    # (a shorter arc leaves the ellipse's shape loose)
+SEEN_MARGIN_PX = 2.0  # a normal shows the border when this much of it either side lies in the image
+
+
+def seen_support(ellipse: Ellipse, support: float, shape: tuple[int, int]) -> float:
+    """Edge ``support`` (share of all :data:`vision.refine.NORMALS` normals) of the refined border
+    ``ellipse`` (image px) counted over the normals inside an image of ``shape`` (h, w), when at least
+    :data:`MIN_IN_IMAGE` of them are there (else ``support`` as it is): a normal outside the image
+    cannot show the border, so a core partly out of frame shows its in-frame part as one in frame does."""
+    inside = float(np.mean(windows_inside(*ellipse.points(NORMALS), -SEEN_MARGIN_PX, SEEN_MARGIN_PX, shape)))
+    return min(support / inside, 1.0) if inside >= MIN_IN_IMAGE else support
 
 
 def fit_reason(residual_px: float, support: float, recipe: Recipe) -> str | None:

@@ -4,13 +4,14 @@ import dataclasses
 
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from motion.pose import frame_with_z
 from vision.circle_pose import CirclePose, PoseSpread, fit_concentric, plane_basis
 from vision.detect import _strong_fit_reason
 from vision.ellipse import Ellipse
-from vision.gating import (Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason, on_arcs,
-                           scatter_reason, select_one, shape_reason, spread_reason)
+from vision.gating import (MIN_IN_IMAGE, Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason,
+                           on_arcs, scatter_reason, seen_support, select_one, shape_reason, spread_reason)
 from vision.recipes import builtin_recipe
 
 PAPER = builtin_recipe("paper")
@@ -53,6 +54,21 @@ def test_fit_and_spread_limits():
     assert "axis" in spread_reason(PoseSpread(np.deg2rad(PAPER.max_axis_spread_deg * 2), 1e-4, 5e-4), PAPER)
     assert "distance" in spread_reason(PoseSpread(0.0, 1e-4, PAPER.max_axial_spread_m * 2), PAPER)
     assert spread_reason(None, PAPER) is not None
+
+
+def test_edge_support_counts_over_the_part_of_the_border_in_the_image():
+    shape = (1544, 2064)  # h, w
+    envelope = builtin_recipe("envelope")
+    assert seen_support(Ellipse((1000, 700), (800, 720), 0), 0.4, shape) == 0.4  # all of it in the image
+    # the centre 0.25 semi-major axes inside the right edge: 58 % of the normals (evenly spaced in angle) in it
+    cut = Ellipse((2063 - 100, 700), (800, 720), 0)
+    share = np.arccos(-0.25) / np.pi
+    assert share > MIN_IN_IMAGE
+    assert seen_support(cut, 0.3, shape) == pytest.approx(0.3 / share, abs=0.01)
+    assert fit_reason(0.2, 0.3, envelope) and fit_reason(0.2, seen_support(cut, 0.3, shape), envelope) is None
+    assert seen_support(cut, 0.59, shape) == 1.0
+    # less than half of it in the image: the arc leaves the shape loose, the support counts over all of it
+    assert seen_support(Ellipse((2063 + 100, 700), (800, 720), 0), 0.3, shape) == 0.3
 
 
 def test_axis_against_the_hint():
