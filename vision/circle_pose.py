@@ -197,6 +197,16 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     return res, J
 
 
+def circle_distances(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose, radius: float,
+                     depth: float = 0.0) -> np.ndarray:
+    """First-order geometric distances, px, of ``points_ideal`` (N, 2) ideal px to the image of the circle
+    of ``radius`` m concentric with ``pose`` and ``depth`` m down its normal (a tube's far rim): (N,)."""
+    pts = np.column_stack([points_ideal, np.ones(len(points_ideal))])
+    fixed = np.zeros((0, 3))  # no parameters: the distances alone
+    return _circles_sampson(pose.center + depth * pose.normal, pose.normal, np.full(len(pts), radius), K, pts,
+                            fixed, fixed, None)[0]
+
+
 SOFT_L1_SCALE_PX = 0.7   # residual beyond which a point's weight falls off (soft-L1 loss)
 GN_MAX_ITERATIONS = 30
 GN_TOL = 1e-8            # relative cost decrease or scaled step below which the fit has converged

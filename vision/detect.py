@@ -27,8 +27,10 @@ occluder are looked at too (a neighbour's face may have been the only proper con
 candidate of a method passes, those that reached no core (a dark contour cut short by the lit tube
 wall, an inner border that does not refine) are grown to the outermost strong border within a few
 annulus widths outside them and evaluated from there (strong borders only: the paper's and tags'
-outer border is the strongest step). The first method that leaves exactly one core, with no other
-core seen, wins. Any doubt gives ``found=False`` with the reason.
+outer border is the strongest step). Of a method's accepted candidates, one whose pose puts the
+tube's far rim off where another candidate of the same core found it (that rim pinned the other's
+pose) is refused. The first method that leaves exactly one core, with no other core seen, wins. Any
+doubt gives ``found=False`` with the reason.
 """
 
 from __future__ import annotations
@@ -44,8 +46,8 @@ from cell.errors import InputError
 from motion.pose import frame_with_z
 from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence,
                            clear_of_wall, hole_reason, partner_ellipse, winding_reason)
-from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_poses, fit_concentric, mean_pose,
-                                on_plane, pose_spread, separation)
+from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_distances, circle_poses,
+                                fit_concentric, mean_pose, on_plane, pose_spread, separation)
 from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
@@ -74,6 +76,8 @@ FRONTAL_SEPARATION = np.deg2rad(3.0)
 TUBE_MIN_CONTRAST = 6.0  # grey levels between the lit wall and the deep inside, for the tube to tell
 AMBIGUOUS = "two pose solutions"  # reasons starting so: the view itself cannot tell them apart
 OTHER_CORE_M = 0.015     # a core seen this far from the accepted one is another core: doubt
+FAR_RIM_MISS_PX = 10.0   # RMS: a pose puts the far rim another accepted candidate of its core found within this
+                         # (accurate poses <= 5.8 px over the 11 benchmark sets, one 2.3 deg off 16.1 px)
 PARTNER_SUPPORT = 0.3   # the other border counts when this share of it refines
 OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (faint and strong)
 FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of the core's (the inner
@@ -287,11 +291,11 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                               or seen_support(other.image, other.support, image_f.shape) < PARTNER_SUPPORT):
         other = None
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
-    faint_fit, pinned = None, False
+    faint_fit, rim = None, None
     if recipe.both_borders:
         if other is None:
             return None, "only one core border refines (the recipe wants both)", None
-        faint_fit, why, pinned = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
+        faint_fit, why, rim = _faint_outer_fit(ref_o, ref_i, camera, recipe, hint, image_f, (border, pose))
         if why:
             return None, why, faint_fit
     if border == "inner":
@@ -300,7 +304,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     own_outer = pose if border == "outer" else None  # the outer border's own closed-form pose
     strong_fit = None  # the strong borders' points and their fit
     if bisector:  # near-frontal: the closed-form bisector of the candidate's border
-        pinned = False  # (a far rim pinned the two borders' pose, not this one)
+        rim = None  # (a far rim pinned the two borders' pose, not this one)
         spread = pose_spread(ref.ideal, ref.cov, camera.K, recipe.border_diameter(border) / 2.0, pose, True)
     elif recipe.both_borders:
         pose, spread = faint_fit.pose, faint_fit.spread
@@ -335,7 +339,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max)
     if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
         return None, why, None
-    if recipe.both_borders and not pinned:  # the faint border's pose, checked through the tube's length
+    if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                              UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
     if why:
@@ -344,7 +348,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if why:
         return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)
-    return Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread), "", faint_fit
+    return (Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread, rim), "",
+            faint_fit)
 
 
 def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, K: np.ndarray,
@@ -372,10 +377,10 @@ def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricF
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,
                      hint: np.ndarray | None, image_f: np.ndarray, found: tuple[str, CirclePose]
-                     ) -> tuple[ConcentricFit | None, str, bool]:
+                     ) -> tuple[ConcentricFit | None, str, np.ndarray | None]:
     """Both borders fitted to one circle pose with the faint outer border's radius free, why it is
-    refused ('' when it is not), and whether the tube's far rim pinned it (see below); the fit is
-    None when none holds the points.
+    refused ('' when it is not), and the tube's far rim points (N, 2) ideal px when they pinned it (see
+    below; else None); the fit is None when none holds the points.
 
     ``found`` is the candidate's border (``outer`` or ``inner``) and its chosen pose taken as the
     outer border (:func:`_refined_pose`), which is not solved again here.
@@ -408,11 +413,11 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
 
     start, why = own_pose(ref_i, "inner")
     if start is None:
-        return None, f"inner border: {why}", False
+        return None, f"inner border: {why}", None
     start = CirclePose(start.center * ratio, start.normal)
     clear = clear_of_wall(ref_i.points_ideal, camera.K, start)
     if clear.sum() < MIN_CLEAR_POINTS:
-        return None, "too little of the inner border is clear of the lit tube wall", False
+        return None, "too little of the inner border is clear of the lit tube wall", None
     fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal[clear], ratio * outer_r)], camera.K,
                          start, free=0)
     holds = fit is not None and fit.rms_px <= recipe.max_residual_px
@@ -420,9 +425,10 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
         off = fit.radii[0] / outer_r - 1.0
         if abs(off) > FAINT_RADIUS_REL:
             return fit, (f"the outer border fits a radius {off:+.1%} off the core's "
-                         f"(limit {FAINT_RADIUS_REL:.0%})"), False
+                         f"(limit {FAINT_RADIUS_REL:.0%})"), None
     base = fit.pose if holds else start
-    pinned = _pinned_by_far_rim(ref_i.points_ideal[clear], camera, recipe, image_f, base.center, (base.normal, hint))
+    pinned, rim = _pinned_by_far_rim(ref_i.points_ideal[clear], camera, recipe, image_f, base.center,
+                                     (base.normal, hint))
     if pinned is not None:
         if not holds:  # the outer border's shape is off; it must still lie at the core's radius
             on_face = on_plane(ref_o.points_ideal, camera.K, pinned.pose)
@@ -430,35 +436,37 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
             off = r / outer_r - 1.0
             if abs(off) > FAINT_RADIUS_REL:
                 return pinned, (f"the outer border lies at a radius {off:+.1%} off the core's "
-                                f"(limit {FAINT_RADIUS_REL:.0%})"), True
-        return pinned, "", True
+                                f"(limit {FAINT_RADIUS_REL:.0%})"), rim
+        return pinned, "", rim
     if not holds:
-        return None, "the borders do not fit one circle pose", False
+        return None, "the borders do not fit one circle pose", None
     own, why = own_pose(ref_o, "outer")
     if own is None:
-        return fit, f"outer border: {why}", False
+        return fit, f"outer border: {why}", None
     why = (_agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
            or _agreement_reason("inner", start.normal, fit.pose.normal, INNER_AGREEMENT_RAD))
-    return fit, why or "", False
+    return fit, why or "", None
 
 
 def _pinned_by_far_rim(inner_pts: np.ndarray, camera: CameraModel, recipe: Recipe, image_f: np.ndarray,
-                       centre: np.ndarray, axes: tuple[np.ndarray | None, ...]) -> ConcentricFit | None:
+                       centre: np.ndarray, axes: tuple[np.ndarray | None, ...]
+                       ) -> tuple[ConcentricFit | None, np.ndarray | None]:
     """The pose of the inner border's points ``inner_pts`` (N, 2) ideal px and the tube's far rim fitted
     at once, the far rim searched (:func:`vision.far_end.far_rim_points`) about ``centre`` (3,) m from
-    each of ``axes`` in turn (unit (3,), None skipped); None when it does not show clearly or the fit
-    does not hold both (RMS above the recipe's residual)."""
+    each of ``axes`` in turn (unit (3,), None skipped), and the far rim's points (M, 2) ideal px; both
+    None when it does not show clearly or the fit does not hold both (RMS above the recipe's residual)."""
     inner_r = recipe.radius_ratio * recipe.core_outer_diameter / 2.0
     for axis in axes:
         far = None if axis is None else far_rim_points(image_f, camera, CirclePose(centre, axis), inner_r,
                                                         recipe.thickness)
         if far is None:
             continue
-        pinned = fit_concentric([(inner_pts, inner_r), (camera.undistort_pixels(far), inner_r)], camera.K,
-                                CirclePose(centre, axis), depths=[0.0, recipe.thickness])
+        far = camera.undistort_pixels(far)
+        pinned = fit_concentric([(inner_pts, inner_r), (far, inner_r)], camera.K, CirclePose(centre, axis),
+                                depths=[0.0, recipe.thickness])
         if pinned is not None and pinned.rms_px <= recipe.max_residual_px:
-            return pinned
-    return None
+            return pinned, far
+    return None, None
 
 
 def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, limit: float) -> str | None:
@@ -493,7 +501,9 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
     if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
         grown = _grown(coreless, image_f, recipe, tried)
         accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, seen, passes, True)[0]
-    best, reason = select_one(accepted)
+    agreeing = _agree_with_far_rims(accepted, camera, recipe)
+    best, reason = (select_one(agreeing) if agreeing or not accepted else
+                    (None, "the accepted poses put the tube's far rim off where the others found it"))
     if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
         return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
                          None, None, None, None, 0.0)
@@ -505,6 +515,25 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         return Detection(False, f"{method}: {next(w for w in why if w.startswith(AMBIGUOUS))}", None, None,
                          None, None, 0.0)
     return why[0] if why else reason
+
+
+def _agree_with_far_rims(accepted: list[Accepted], camera: CameraModel, recipe: Recipe) -> list[Accepted]:
+    """The accepted candidates whose pose puts the tube's far rim where every other accepted candidate
+    of the same core (within :data:`OTHER_CORE_M`) whose pose that rim pinned found it: within
+    :data:`FAR_RIM_MISS_PX` RMS. Two candidates of one core may give two poses; the far rim, a reel
+    thickness down the axis, shows the axis of the one that it did not pin wrong by a lever arm (some
+    7 px per degree), which the candidate's own checks do not see where its search did not find the rim."""
+    inner_r = recipe.radius_ratio * recipe.core_outer_diameter / 2.0
+
+    def misses(a: Accepted, b: Accepted) -> bool:
+        if b is a or b.far_rim is None or (np.linalg.norm(b.reel2cam.translation - a.reel2cam.translation)
+                                           > OTHER_CORE_M):
+            return False
+        d = circle_distances(b.far_rim, camera.K, CirclePose(a.reel2cam.translation, a.reel2cam.rotation[:, 2]),
+                             inner_r, recipe.thickness)
+        return float(np.sqrt(np.mean(d * d))) > FAR_RIM_MISS_PX
+
+    return [a for a in accepted if not any(misses(a, b) for b in accepted)]
 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,

@@ -10,7 +10,7 @@ found from both borders or by several fragments, count once). Each check gives a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +35,8 @@ class Accepted:
     residual_px: float
     support: float
     spread: object = None   # vision.circle_pose.PoseSpread of the pose
+    far_rim: np.ndarray | None = field(default=None, compare=False)  # (N, 2) ideal px: the tube's far rim
+                                                                      # points that pinned the pose, if any
 
 
 def shape_reason(outer_equivalent: Ellipse, recipe: Recipe) -> str | None:
