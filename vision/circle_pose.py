@@ -176,13 +176,16 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     res = q / norm_g
     HiK = Hi @ K
     # per parameter, the normal's change: a = Hi K n, b = (x . dn) Hi[0] + (y . dn) Hi[1];
-    # the centre's: a = -Hi K dc, b = Hi[2]
-    a = np.concatenate([np.broadcast_to(HiK @ normal, d_normal.shape), -(d_center @ HiK.T)])  # (2P, 3)
-    b = np.concatenate([np.outer(d_normal @ x, Hi[0]) + np.outer(d_normal @ y, Hi[1]),
-                        np.broadcast_to(Hi[2], d_center.shape)])
+    # the centre's: a = -Hi K dc, b = Hi[2] (filled in place: the same values, fewer small arrays)
+    npar = len(d_normal)
+    a, b = np.empty((2 * npar, 3)), np.empty((2 * npar, 3))  # (2P, 3)
+    a[:npar] = HiK @ normal
+    np.negative(d_center @ HiK.T, out=a[npar:])
+    np.multiply((d_normal @ x)[:, None], Hi[0], out=b[:npar])
+    b[:npar] += (d_normal @ y)[:, None] * Hi[1]
+    b[npar:] = Hi[2]
     s = pts @ b.T  # (N, 2P): du = a s
     Dua = Du @ a.T
-    npar = len(d_normal)
     # dq = 2 (D u . du) and the change of g along it, dg = 2 (D du) Hi[:, :2], taken as g . dg (all the
     # Jacobian needs of it) = 2 (s (D h . a) + (D u . a) (g . b[:2])) with h = Hi[:, :2] g
     dq = 2.0 * (s * Dua)

@@ -270,10 +270,36 @@ def percentile(x: np.ndarray, pct: float) -> np.floating:
         return flat.max()
     lo = int(np.floor(at))
     gamma = at - t(lo)
-    part = np.partition(flat, lo)
-    below, above = part[lo], part[lo + 1:].min()
+    below, above = _neighbours(flat, lo)
     diff = above - below
     return above - diff * (t(1) - gamma) if gamma >= 0.5 else below + diff * gamma
+
+
+SELECT_SAMPLE = 16         # a large array's order statistic: one value in this many ...
+SELECT_MARGIN = 0.01       # ... gives a bound this share of the values below it (7 sigmas of a 20 000 sample's
+                           # quantile), and only the values above the bound are partitioned
+SELECT_MIN_SIZE = 65536    # (arrays at least this large; on smaller ones a partition of all is as fast)
+
+
+def _neighbours(flat: np.ndarray, lo: int) -> tuple[np.floating, np.floating]:
+    """The ``lo``-th and ``lo + 1``-th smallest values of the 1-D array ``flat`` (``lo < flat.size - 1``).
+
+    Every value below a bound precedes every value at or above it in the sorted order, so with
+    ``k`` values below a bound (``k <= lo``) they are the ``lo - k``-th and next smallest of the
+    values at or above it: a bound from a strided sample (:data:`SELECT_SAMPLE`, :data:`SELECT_MARGIN`)
+    leaves a few percent of a large array to partition. When the sample misleads (more than ``lo``
+    values below its bound) all are partitioned.
+    """
+    if flat.size >= SELECT_MIN_SIZE:
+        sample = flat[::SELECT_SAMPLE]
+        j = int((lo / flat.size - SELECT_MARGIN) * sample.size)
+        if j > 0:
+            bound = np.partition(sample, j)[j]
+            below = int(np.count_nonzero(flat < bound))
+            if below <= lo:
+                flat, lo = flat[flat >= bound], lo - below
+    part = np.partition(flat, lo)
+    return part[lo], part[lo + 1:].min()
 
 
 def row_medians(x: np.ndarray) -> np.ndarray:

@@ -71,15 +71,15 @@ def centre_votes(pts: np.ndarray, normal: np.ndarray, radii: np.ndarray, shape: 
     """Accumulator (h, w) float32 of the centres that points ``pts`` (N, 2) px, voting both ways along
     their unit ``normal`` (N, 2) at each of ``radii`` (R,) px, put in 1 px bins of ``[0, w) x [0, h)``."""
     h, w = shape
-    acc = np.zeros(h * w, dtype=np.float64)
     px, py = pts[:, 0, None].astype(np.float32), pts[:, 1, None].astype(np.float32)
     sx = (normal[:, 0, None] * radii[None, :]).astype(np.float32)
     sy = (normal[:, 1, None] * radii[None, :]).astype(np.float32)
+    bins = []
     for sign in (1.0, -1.0):
         ix, iy = np.floor(px + sign * sx).astype(np.int32), np.floor(py + sign * sy).astype(np.int32)
         ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
-        acc += np.bincount(iy[ok] * w + ix[ok], minlength=h * w)
-    return acc.reshape(h, w).astype(np.float32)
+        bins.append(iy[ok] * w + ix[ok])
+    return np.bincount(np.concatenate(bins), minlength=h * w).reshape(h, w).astype(np.float32)  # counts: exact
 
 
 def best_circle(pts: np.ndarray, normal: np.ndarray, centre: np.ndarray, radii: np.ndarray, density: float

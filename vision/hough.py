@@ -35,6 +35,8 @@ COARSE_SHARE = 4           # the coarse vote uses one voter in this many ...
 FINE_PAIRS = 40            # ... and at least this many of its best pairs (or 5 %) are voted again by all
 MAX_ELLIPSES = 2
 BLOCK = 32768              # pairs, or pair-voter votes, computed at once (cache-sized temporaries)
+STRIP_MARGIN_PX = 1e-6     # the voters measured for a pair reach this beyond its semi-major axis along u (far
+                           # above the rounding of a voter's distance from the centre, px)
 
 
 def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -66,8 +68,10 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     hi = np.searchsorted(wrapped, t[s] + PAIR_TANGENT, side="right")
     counts = hi - lo
     ring = np.tile(order, 3)
-    x, y = pts[:, 0].copy(), pts[:, 1].copy()  # contiguous: gathers from 1-D arrays are the cheap ones
-    xs, ys, normal = x[s], y[s], tangent[s] + np.pi / 2  # the seeds' own, gathered per partner below
+    # the points' coordinates in the ring's order (contiguous: gathers from 1-D arrays are the cheap ones),
+    # so a partner's are one gather and its index only the near ones'
+    x, y = np.tile(pts[order, 0], 3), np.tile(pts[order, 1], 3)
+    xs, ys, normal = pts[s, 0], pts[s, 1], tangent[s] + np.pi / 2  # the seeds' own, repeated per partner below
     cos_n, sin_n = np.cos(normal), np.sin(normal)
     # seeds in blocks of about BLOCK partners (cache-sized temporaries), in order
     runs = (np.cumsum(counts) - counts) // BLOCK
@@ -75,15 +79,14 @@ def _pairs(pts: np.ndarray, tangent: np.ndarray, a_range: tuple[float, float], r
     kept, near = [], 0
     for a0, a1 in zip(bounds[:-1], bounds[1:]):
         c = counts[a0:a1]
-        bi = np.repeat(np.arange(a0, a1), c)
-        pj = ring[np.repeat(lo[a0:a1], c) + np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)]
-        dx, dy = x[pj], y[pj]
-        dx -= xs[bi]
-        dy -= ys[bi]
+        at = np.repeat(lo[a0:a1] - (np.cumsum(c) - c), c) + np.arange(c.sum())  # ring positions of the partners
+        dx, dy = x[at], y[at]
+        dx -= np.repeat(xs[a0:a1], c)
+        dy -= np.repeat(ys[a0:a1], c)
         dist2 = dx * dx
         dist2 += dy * dy
         ok = np.flatnonzero((dist2 >= (2 * a_range[0]) ** 2) & (dist2 <= (2 * a_range[1]) ** 2))
-        bi, pj, dx, dy = bi[ok], pj[ok], dx[ok], dy[ok]
+        bi, pj, dx, dy = np.repeat(np.arange(a0, a1), c)[ok], ring[at[ok]], dx[ok], dy[ok]
         near += bi.size
         # the angle test proper only where the sine of the angle to the normal does not refuse the pair
         # already (with a margin far above its rounding)
@@ -115,47 +118,59 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
           aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
     """Vote rate (share of the perimeter's points) and semi-minor axis, px, of the best peak of each
     candidate major axis (centre (P, 2), semi-major ``a`` (P,), angle ``th`` (P,)), by ``voters`` (V, 2)
-    at ``vdens`` points per px of edge; in blocks of pairs of about :data:`BLOCK` pair-voter
-    entries (each pair's vote is its own)."""
-    step = max(1, BLOCK // len(voters))
-    blocks = [_vote_block(centre[i:i + step], a[i:i + step], th[i:i + step], voters, vdens, aspect_range)
-              for i in range(0, len(a), step)]
-    return np.concatenate([r for r, _ in blocks]), np.concatenate([b for _, b in blocks])
+    at ``vdens`` points per px of edge.
 
-
-def _vote_block(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray, vdens: float,
-                aspect_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_vote` of one block of pairs."""
-    # (P, V) temporaries reused in place where a value is done with (the same arithmetic, less memory traffic)
-    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-    qx = voters[None, :, 0] - centre[:, 0, None]
-    qy = voters[None, :, 1] - centre[:, 1, None]
-    x = c * qx
-    x += sn * qy
-    y = c * qy
-    y -= sn * qx
-    u2 = x / a[:, None]
-    u2 *= u2
-    valid = u2 < 0.9
-    x *= x
-    y *= y
-    x += y  # squared distance from the centre
-    valid &= x <= (a * a)[:, None]
-    np.subtract(1.0, u2, out=u2)
-    np.maximum(u2, 1e-9, out=u2)
-    b = np.divide(y, u2, out=y)
-    np.sqrt(b, out=b)
-    lo = aspect_range[0] * a
-    nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / BIN_PX)) + 3
-    valid &= b <= aspect_range[1] * a[:, None] + BIN_PX
-    idx = np.subtract(b, lo[:, None], out=qx)
-    idx /= BIN_PX
-    np.floor(idx, out=idx)  # the bin, integer-valued
-    valid &= (idx >= 0) & (idx < nb - 1)
-    at = np.flatnonzero(valid)
-    acc = np.bincount(at // valid.shape[1] * nb + idx.ravel()[at].astype(np.int64),
-                      minlength=len(a) * nb).reshape(len(a), nb)
-    acc = acc.astype(float)
+    A voter farther than ``a`` from a pair's centre casts no vote for it, so only the voters within
+    ``a`` of the centre along u (one run of the voters sorted by u, :data:`STRIP_MARGIN_PX` wider)
+    are measured, pair by pair, in blocks of about :data:`BLOCK` pair-voter entries; each pair's
+    vote is its own (a count of its voters: the order they are measured in does not matter).
+    """
+    order = np.argsort(voters[:, 0], kind="stable")
+    vu, vv = voters[order, 0], voters[order, 1]
+    first = np.searchsorted(vu, centre[:, 0] - a - STRIP_MARGIN_PX, side="left")
+    counts = np.searchsorted(vu, centre[:, 0] + a + STRIP_MARGIN_PX, side="right") - first
+    c, sn, a2 = np.cos(th), np.sin(th), a * a
+    lo, hi = aspect_range[0] * a, aspect_range[1] * a + BIN_PX
+    nb = int(np.ceil((1.0 - aspect_range[0]) * a.max() / BIN_PX)) + 3 if len(a) else 3
+    acc = np.zeros(len(a) * nb, dtype=np.int64)
+    runs = (np.cumsum(counts) - counts) // BLOCK
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(runs)) + 1, [len(a)]])
+    for p0, p1 in zip(bounds[:-1], bounds[1:]):
+        k = counts[p0:p1]
+        total = int(k.sum())
+        if total == 0:
+            continue
+        def per_entry(v: np.ndarray) -> np.ndarray:
+            return np.repeat(v[p0:p1], k)
+        # temporaries reused in place where a value is done with (the same arithmetic, less memory traffic)
+        j = per_entry(first) + np.arange(total) - np.repeat(np.cumsum(k) - k, k)
+        qx, qy = vu[j], vv[j]
+        qx -= per_entry(centre[:, 0])
+        qy -= per_entry(centre[:, 1])
+        ce, se = per_entry(c), per_entry(sn)
+        x = ce * qx
+        x += se * qy
+        y = ce * qy
+        y -= se * qx
+        u2 = x / per_entry(a)
+        u2 *= u2
+        valid = u2 < 0.9
+        x *= x
+        y *= y
+        x += y  # squared distance from the centre
+        valid &= x <= per_entry(a2)
+        np.subtract(1.0, u2, out=u2)
+        np.maximum(u2, 1e-9, out=u2)
+        b = np.divide(y, u2, out=y)
+        np.sqrt(b, out=b)
+        valid &= b <= per_entry(hi)
+        idx = np.subtract(b, per_entry(lo), out=qx)
+        idx /= BIN_PX
+        np.floor(idx, out=idx)  # the bin, integer-valued
+        valid &= (idx >= 0) & (idx < nb - 1)
+        pair = np.repeat(np.arange(p1 - p0), k)[valid]
+        acc[p0 * nb:p1 * nb] = np.bincount(pair * nb + idx[valid].astype(np.int64), minlength=(p1 - p0) * nb)
+    acc = acc.reshape(len(a), nb).astype(float)
     acc = acc[:, :-1] + acc[:, 1:]  # two-bin window: a peak split between bins
     k = np.argmax(acc, axis=1)
     votes = acc[np.arange(len(a)), k]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from vision import fits
 from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, sampson_distance
 from vision.fits import (fit_bookstein, fit_direct, fit_geometric, fit_trace, goodness, median, percentile,
                          robust_fit)
@@ -98,3 +99,16 @@ def test_percentile_is_numpys_to_the_last_bit(dtype, n):
     for pct in (0.0, 50.0, 78.0, 80.0, 85.0, 90.0, 94.0, 97.0, 99.99, 100.0):
         got, want = percentile(x.reshape(-1, 1) if n % 2 else x, pct), np.percentile(x, pct)
         assert got == want and np.asarray(got).dtype == np.asarray(want).dtype
+
+
+@pytest.mark.parametrize("every", [fits.SELECT_SAMPLE, 7])
+def test_neighbours_are_the_sorted_values_also_where_the_strided_sample_misleads(every):
+    # every SELECT_SAMPLE-th value large: the sample's bound lies above most values, so all are partitioned;
+    # with every 7th the sample is honest and only the values above its bound are
+    x = np.random.default_rng(3).uniform(0.0, 1.0, 300_000).astype(np.float32)
+    x[::every] += 10.0
+    srt = np.sort(x)
+    for lo in (0, 150_000, 270_000, 291_000, 299_998):
+        assert fits._neighbours(x, lo) == (srt[lo], srt[lo + 1])
+    for pct in (50.0, 90.0, 97.0):
+        assert percentile(x, pct) == np.percentile(x, pct)

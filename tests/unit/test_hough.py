@@ -71,7 +71,7 @@ def test_angle_diff_is_the_remainder_modulo_pi(scale):
     assert np.array_equal(hough._angle_diff(a, b), np.minimum(d, np.pi - d))
 
 
-def test_vote_in_blocks_is_the_vote_of_all_pairs_at_once():
+def test_vote_in_blocks_is_the_vote_of_all_pairs_at_once(monkeypatch):
     rng = np.random.default_rng(5)
     t = rng.uniform(0.0, 2.0 * np.pi, 600)
     voters = np.column_stack([200.0 + 90.0 * np.cos(t), 150.0 + 70.0 * np.sin(t)]) + rng.normal(0.0, 0.5, (600, 2))
@@ -79,13 +79,15 @@ def test_vote_in_blocks_is_the_vote_of_all_pairs_at_once():
     a, th = rng.uniform(60.0, 120.0, 300), rng.uniform(0.0, np.pi, 300)
     assert len(a) * len(voters) > 4 * hough.BLOCK  # several blocks
     blocks = hough._vote(centre, a, th, voters, 0.8, (0.7, 1.0))
-    whole = hough._vote_block(centre, a, th, voters, 0.8, (0.7, 1.0))
+    monkeypatch.setattr(hough, "BLOCK", 10**9)
+    whole = hough._vote(centre, a, th, voters, 0.8, (0.7, 1.0))
     assert np.array_equal(blocks[0], whole[0]) and np.array_equal(blocks[1], whole[1])
     assert blocks[0].max() > 0.5  # the true ellipse's pairs do collect votes
 
 
 def _plain_vote(centre, a, th, voters, vdens, aspect_range):
-    """The vote as the formulas read (each temporary its own array): what the in-place one must give."""
+    """The vote as the formulas read, every voter measured for every pair: what the one measuring only the
+    voters near each pair's centre, its temporaries reused in place, must give to the last bit."""
     c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
     qx, qy = voters[None, :, 0] - centre[:, 0, None], voters[None, :, 1] - centre[:, 1, None]
     x, y = c * qx + sn * qy, -sn * qx + c * qy
@@ -111,6 +113,5 @@ def test_vote_is_the_plain_formulas_to_the_last_bit():
     voters = np.vstack([voters, rng.uniform(0.0, 400.0, (200, 2))])
     centre = np.array([200.0, 150.0]) + rng.normal(0.0, 3.0, (50, 2))
     a, th = rng.uniform(60.0, 120.0, 50), rng.uniform(0.0, np.pi, 50)
-    got, want = hough._vote_block(centre, a, th, voters, 0.8, (0.7, 1.0)), _plain_vote(centre, a, th, voters, 0.8,
-                                                                                       (0.7, 1.0))
+    got, want = hough._vote(centre, a, th, voters, 0.8, (0.7, 1.0)), _plain_vote(centre, a, th, voters, 0.8, (0.7, 1.0))
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and got[0].max() > 0.1
