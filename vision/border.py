@@ -198,8 +198,10 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     the annulus's median brightness must lie in ``[lo, hi]`` (either may be None). Angles where the
     annulus itself is dark (below :data:`COVERED` of its median: a strap or a post across the
     core) are left out of both: what lies over the core there is not the winding. A darker fifth
-    clipped at the image's white (:data:`SATURATED`) while the annulus is not only bounds the ratio
-    from below: the winding is at least that much brighter than the annulus, so ``lo`` holds.
+    clipped at the image's white (:data:`SATURATED`) only bounds the ratio from below: while the
+    annulus is not clipped the winding is at least that much brighter than the annulus, so ``lo``
+    holds, but ``hi`` cannot be shown to hold (an over-exposed paper winding over an envelope's
+    limit measures as low as 1.18).
     """
     if lo is None and hi is None:
         return None
@@ -216,9 +218,10 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
         return "too little of the winding in the image to tell the reel type"
     dark_fifth, face = float(np.nanpercentile(winding, 20)), float(np.nanmedian(annulus))
     r = dark_fifth / max(face, 1.0)
-    clipped = dark_fifth >= SATURATED > face
-    if (lo is not None and r < lo and not clipped) or (hi is not None and r > hi):
-        return f"the winding does not look like this reel type's (brightness ratio {r:.2f})"
+    clipped = dark_fifth >= SATURATED
+    if (lo is not None and r < lo and not (clipped and face < SATURATED)) or (hi is not None and (r > hi or clipped)):
+        bound = "at least " if clipped else ""
+        return f"the winding does not look like this reel type's (brightness ratio {bound}{r:.2f})"
     return None
 
 

@@ -87,6 +87,15 @@ def test_a_winding_clipped_at_white_passes_the_lower_ratio_it_bounds(core):
     assert "reel type" in winding_reason(flat, MODEL, right, RO, RATIO, 1.2, None)
 
 
+def test_a_winding_clipped_at_white_cannot_pass_an_upper_ratio(core):
+    """An over-exposed paper-like winding (clipped at 255 over an annulus at 216: a measured ratio of
+    1.18, only a lower bound) is not shown to be below an envelope's 1.25: refused."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    bright = np.clip(image * 2.4, 0, 255)
+    assert "at least 1.1" in winding_reason(bright, MODEL, right, RO, RATIO, None, 1.25)
+
+
 def _strapped(image, truth, width_px=240, level=20):
     """``image`` with a dark strap ``width_px`` wide across the core's centre (as a strap over a reel)."""
     out = image.copy()
