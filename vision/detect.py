@@ -523,7 +523,7 @@ def _agree_with_far_rims(accepted: list[Accepted], camera: CameraModel, recipe: 
     :data:`FAR_RIM_MISS_PX` RMS. Two candidates of one core may give two poses; the far rim, a reel
     thickness down the axis, shows the axis of the one that it did not pin wrong by a lever arm (some
     7 px per degree), which the candidate's own checks do not see where its search did not find the rim."""
-    inner_r = recipe.radius_ratio * recipe.core_outer_diameter / 2.0
+    inner_r = recipe.border_diameter("inner") / 2.0
 
     def misses(a: Accepted, b: Accepted) -> bool:
         if b is a or b.far_rim is None or (np.linalg.norm(b.reel2cam.translation - a.reel2cam.translation)

@@ -112,8 +112,7 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
     # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64
     deriv = np.empty(prof.shape)
     np.subtract(prof[:, 2:], prof[:, :-2], out=deriv[:, 1:-1], dtype=np.float64)
-    if 2.0 * STEP_PX != 1.0:  # over a span of 1 px the difference is the derivative as it is (no pass over it)
-        deriv[:, 1:-1] /= 2.0 * STEP_PX
+    deriv[:, 1:-1] /= 2.0 * STEP_PX
     for end, (a, b) in ((0, (1, 0)), (-1, (-1, -2))):
         np.subtract(prof[:, a], prof[:, b], out=deriv[:, end], dtype=np.float64)
         deriv[:, end] /= STEP_PX
