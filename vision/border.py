@@ -112,6 +112,10 @@ MIN_DEEP_SAMPLES = 60
 UNSEEN_HOLE_WINDING_MIN = 1.2  # winding over annulus where the hole's deep side is out of the image: a border
                                # taken 4-12 mm out gives <= 1.03 (1337 paper and tag views), the true one passes
                                # on 90 % of the tag views
+COVERED_HOLE_MAX_RESIDUAL_PX = 0.15  # the main (outer) border's RMS residual where an occluder covers the hole's
+                                     # deep side: the true border's <= 0.121 px there (6 views of 13 benchmark
+                                     # sets), a blurred arc's wrong pose 0.376 px; every wrong pose that reached
+                                     # the hole check >= 0.187 px (9 of 1793 paper and tag candidates)
 
 
 def _ring_samples(image: np.ndarray, pose: CirclePose, radii: np.ndarray, camera: CameraModel,
@@ -128,8 +132,10 @@ def _ring_samples(image: np.ndarray, pose: CirclePose, radii: np.ndarray, camera
 
 
 def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
-                    ratio: float, thickness: float, strong: bool = False) -> float | None:
-    """Share of the hole samples looking deep into the tube that are dark (see :func:`hole_reason`)."""
+                    ratio: float, thickness: float, strong: bool = False) -> tuple[float | None, bool]:
+    """Share of the hole samples looking deep into the tube that are dark (see :func:`hole_reason`; None:
+    too few in the image), and whether an occluder covers too many of them to leave out (the share is
+    then over all of them)."""
     ri = ratio * outer_radius
     gap = outer_radius - ri
     hole_radii = ri - gap * np.array([0.3, 0.4, 0.5, 0.6, 0.7])
@@ -142,23 +148,24 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     a = np.median(annulus, axis=0)  # per angle (NaN outside the image)
     ok = np.isfinite(a)
     if ok.sum() < n // 4:
-        return None
+        return None, False
     a_all = float(np.median(a[ok]))
     sample = deep & np.isfinite(hole) & ok[None, :]
     if sample.sum() < MIN_DEEP_SAMPLES:
-        return None
+        return None, False
     seen = sample & (face_seen(a) & (True if winding is None else face_seen(winding)))[None, :]
-    if seen.sum() >= MIN_DEEP_SAMPLES:  # leave out the angles an occluder covers (else a shaded face: all)
+    covered = seen.sum() < MIN_DEEP_SAMPLES
+    if not covered:  # leave out the angles an occluder covers (else a shaded face or a covered hole: all)
         sample = seen
     aa = np.broadcast_to(a, hole.shape)
     # dark against the annulus beside it (an occluder darkens both) and against the annulus as a
     # whole (a highlight on a winding taken for the annulus is not the cardboard)
     dark = (hole < HOLE_RATIO * aa) & (hole < HOLE_RATIO * a_all)
-    return float(dark[sample].mean())
+    return float(dark[sample].mean()), covered
 
 
 def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
-                thickness: float, strong: bool = False) -> str | None:
+                thickness: float, strong: bool = False, residual_px: float | None = None) -> str | None:
     """Why the core's hole is not where ``pose`` (of the OUTER border) puts it, or None.
 
     Through the hole one sees the tube's inner wall and, deeper, its dark inside; the annulus is
@@ -178,20 +185,31 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
     winding instead: it must be at least :data:`UNSEEN_HOLE_WINDING_MIN` times as bright as the
     annulus (:func:`winding_reason`), and a border taken one ring too far out puts the winding
     itself where the annulus should be.
+
+    Where an occluder (a post across the core) covers so much of the hole's deep side that too few
+    of its samples are left when the covered angles are left out, and the hole does not show dark
+    over all of them, a ``strong`` core's border is told by the winding as well (its angles covered
+    by an occluder left out too: ``winding_seen``) if the rest of the evidence is stronger: the
+    main border's RMS residual ``residual_px`` (px) at most :data:`COVERED_HOLE_MAX_RESIDUAL_PX`
+    (a blurred arc of a dark view, not the border, fits far worse).
     """
-    share = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness, strong)
+    share, covered = dark_hole_share(image, camera, pose, outer_radius, ratio, thickness, strong)
     if share is None and strong and winding_reason(image, camera, pose, outer_radius, ratio,
                                                    UNSEEN_HOLE_WINDING_MIN, None) is None:
         return None  # the hole's deep side is out of the image; the winding tells the border instead
     if share is None:
         return "too little of the core in the image to see its hole"
-    if share < MIN_DARK_SHARE:
-        return f"no dark hole inside the inner border (dark at {share:.0%} of the angles)"
-    return None
+    if share >= MIN_DARK_SHARE:
+        return None
+    tight = residual_px is not None and residual_px <= COVERED_HOLE_MAX_RESIDUAL_PX
+    if covered and strong and tight and winding_reason(image, camera, pose, outer_radius, ratio,
+                                                       UNSEEN_HOLE_WINDING_MIN, None, winding_seen=True) is None:
+        return None  # the hole's deep side lies under an occluder; the winding and a tight fit tell the border
+    return f"no dark hole inside the inner border (dark at {share:.0%} of the angles)"
 
 
 def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
-                   lo: float | None, hi: float | None) -> str | None:
+                   lo: float | None, hi: float | None, winding_seen: bool = False) -> str | None:
     """Why the winding round the core does not look like this reel type's, or None.
 
     The darker fifth of a band of winding just outside the core (1.15 to 1.35 outer radii) over
@@ -201,7 +219,9 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     clipped at the image's white (:data:`SATURATED`) only bounds the ratio from below: while the
     annulus is not clipped the winding is at least that much brighter than the annulus, so ``lo``
     holds, but ``hi`` cannot be shown to hold (an over-exposed paper winding over an envelope's
-    limit measures as low as 1.18).
+    limit measures as low as 1.18). With ``winding_seen`` the angles where the band does not look
+    like the winding (:func:`vision.tube.face_seen` of its per-angle median: an occluder as bright
+    as the face, or a dark one over the winding alone) are left out of both too.
     """
     if lo is None and hi is None:
         return None
@@ -213,6 +233,8 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     per_angle = np.full(annulus.shape[1], np.nan)
     per_angle[seen] = np.nanmedian(annulus[:, seen], axis=0)
     clear = seen & (per_angle >= COVERED * (np.nanmedian(per_angle) if seen.any() else np.inf))
+    if winding_seen:
+        clear &= face_seen(np.median(winding, axis=0))
     annulus, winding = annulus[:, clear], winding[:, clear]
     if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
         return "too little of the winding in the image to tell the reel type"

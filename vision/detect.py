@@ -12,7 +12,8 @@ faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted
 free, the inner one only where it is clear of the lit tube wall, or, where the tube's far end shows
 clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
 axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
-image), pose uncertainty, axis against the hint, the dark hole inside the inner border, an evenly lit
+image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
+borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
 annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
 tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
 for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
@@ -330,7 +331,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = _strong_fit_reason(*strong_fit, camera.K, outer_axis)
         if why:
             return None, why, None
-    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders)
+    why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders,
+                      main.residual_px)
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
         why = annulus_reason(image_f, camera, pose, outer_r, ratio,
                              ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)

@@ -15,9 +15,9 @@ from vision.recipes import builtin_recipe
 MODEL = true_camera_model()
 
 
-def _bench_view(index: int, seed: int = 2026):
-    """View ``index`` of the benchmark's set ``seed``, rendered as ``make bench`` renders it."""
-    args, meta = make_view(index, "envelope", seed * 100_003 + index, MODEL)
+def _bench_view(index: int, seed: int = 2026, kind: str = "envelope"):
+    """View ``index`` (of reel type ``kind``) of the benchmark's set ``seed``, rendered as ``make bench`` renders it."""
+    args, meta = make_view(index, kind, seed * 100_003 + index, MODEL)
     image = render(args["scene"], args["cam2base"], MODEL, np.random.default_rng(args["render_seed"]),
                    exposure=args["exposure"], blur_px=args["blur_px"], motion_blur_px=args["motion_blur_px"],
                    noise=args["noise"], occluders=[o for s in args["occluder_seeds"] for o in occluders_for(s, MODEL)])

@@ -178,7 +178,7 @@ def test_the_hole_check_leaves_out_the_angles_an_occluder_covers(core):
     along = _along_the_deep_side(right, RO * RATIO, 0.95, 0.012, image.shape)
     shelf = image.copy()
     shelf[along > 0.2 * _border(truth, 0.085).axes_px[1] / 2] = 160
-    assert dark_hole_share(shelf, MODEL, right, RO, RATIO, 0.1) > 0.9  # all samples: under a quarter
+    assert dark_hole_share(shelf, MODEL, right, RO, RATIO, 0.1)[0] > 0.9  # all samples: under a quarter
     assert hole_reason(shelf, MODEL, right, RO, RATIO, 0.1) is None
     assert "hole" in hole_reason(shelf, MODEL, right, RO / RATIO, RATIO, 0.1)  # a ring too far out still fails
 
@@ -269,7 +269,25 @@ def test_a_strong_core_whose_holes_deep_side_is_out_of_frame_is_told_by_its_wind
     truth = _view(0.45, 25.0, np.pi, (-0.13, 0.0))
     image = draw_core(truth, np.random.default_rng(7), outer=0.166, inner=0.158).astype(np.float32)
     right = CirclePose(truth.translation, truth.rotation[:, 2])
-    assert dark_hole_share(image, MODEL, right, ro, ratio, thickness, strong=True) is None
+    assert dark_hole_share(image, MODEL, right, ro, ratio, thickness, strong=True)[0] is None
     assert hole_reason(image, MODEL, right, ro, ratio, thickness, strong=True) is None
     assert "too little" in hole_reason(image, MODEL, right, ro, ratio, thickness)  # a faint core's: no winding
     assert "too little" in hole_reason(image, MODEL, right, ro / ratio, ratio, thickness, strong=True)  # ring out
+
+
+def test_a_strong_core_whose_holes_deep_side_a_dark_post_covers_is_told_by_its_winding_and_a_tight_fit(core):
+    """A dark post across the hole's deep side, the annulus and the winding beside it (half the angles):
+    too few of the hole's deep samples are left clear of it, and over all of them the hole does not
+    show dark. A strong core's border is then told by the winding where the post leaves it, when the
+    border's fit is tight; a loose fit, a faint core (no winding) and a ring too far out fail."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    s = _along_the_deep_side(right, RO * RATIO, 0.95, 0.012, image.shape) / (_border(truth, 0.085).axes_px[1] / 2)
+    post = image.copy()
+    post[(s > 0.0) & (s < 1.2)] = 20
+    share, covered = dark_hole_share(post, MODEL, right, RO, RATIO, 0.1, strong=True)
+    assert covered and share < 0.12
+    assert hole_reason(post, MODEL, right, RO, RATIO, 0.1, strong=True, residual_px=0.05) is None
+    assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1, strong=True, residual_px=0.4)
+    assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1, residual_px=0.05)
+    assert "hole" in hole_reason(post, MODEL, right, RO / RATIO, RATIO, 0.1, strong=True, residual_px=0.05)
