@@ -317,6 +317,17 @@ WALL_SLOPE_MAX = 0.09    # tan of the largest outward angle of a ray past the in
                          # whose view of the tube wall behind it is grazing, hence dark
 
 
+def wall_slope(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose) -> np.ndarray:
+    """How steeply the camera ray through each inner-border point heads outwards (away from the axis),
+    by ``pose`` (of the core's face): the tan of its angle to the axis in the radial direction (< 0:
+    inwards), shape (N,) for ``points_ideal`` (N, 2) ideal px."""
+    rays = np.column_stack([points_ideal, np.ones(len(points_ideal))]) @ np.linalg.inv(K).T
+    radial = on_plane(points_ideal, K, pose) - pose.center
+    radial -= np.outer(radial @ pose.normal, pose.normal)
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    return (rays * radial).sum(axis=1) / (rays @ pose.normal)
+
+
 def clear_of_wall(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose,
                   max_slope: float = WALL_SLOPE_MAX) -> np.ndarray:
     """Which inner-border points are clear of the lit tube wall, by ``pose`` (of the core's face).
@@ -338,9 +349,4 @@ def clear_of_wall(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose,
     -------
     ndarray (N,) bool
     """
-    rays = np.column_stack([points_ideal, np.ones(len(points_ideal))]) @ np.linalg.inv(K).T
-    radial = on_plane(points_ideal, K, pose) - pose.center
-    radial -= np.outer(radial @ pose.normal, pose.normal)
-    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
-    slope = (rays * radial).sum(axis=1) / (rays @ pose.normal)
-    return slope < max_slope
+    return wall_slope(points_ideal, K, pose) < max_slope

@@ -9,7 +9,8 @@ half their perimeter), and the pose from such a candidate must be confirmed by t
 sub-pixel edge points), its border (outer or inner) identified by its concentric partner, the other
 border refined too, the circle pose solved (closed form, then fitted to both borders at once; a
 faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius
-free, the inner one only where it is clear of the lit tube wall, or, where the tube's far end shows
+free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the face's
+step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
 clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
 axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
 image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
@@ -21,9 +22,11 @@ on scattered edge points off the borders' arcs, and the outer border's own axis 
 two borders'. A faint border's candidate that does not settle under the refinement is refined as the
 faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only
 not contradicted; one refused after its two borders' fit gets further passes, each from where the
-last fit puts the inner border, in a narrow window. Which of the two pose solutions is real is told
-by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which must not
-contradict each other. When no candidate of the contour method passes, its contours merged with an
+last fit puts the inner border, in a narrow window; the faint outer partner the inner border
+predicts is settled (:mod:`vision.faint`), and when that candidate and its passes are all refused,
+they are made again with the partner refined by one narrowed pass. Which of the two pose solutions
+is real is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which
+must not contradict each other. When no candidate of the contour method passes, its contours merged with an
 occluder are looked at too (a neighbour's face may have been the only proper contour). When no
 candidate of a method passes, those that reached no core (a dark contour cut short by the lit tube
 wall, an inner border that does not refine) are grown to the outermost strong border within a few
@@ -46,7 +49,7 @@ from calibration.camera_info import CameraModel
 from cell.errors import InputError
 from motion.pose import frame_with_z
 from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence,
-                           clear_of_wall, hole_reason, partner_ellipse, winding_reason)
+                           hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_distances, circle_poses,
                                 fit_concentric, mean_pose, on_plane, pose_spread, separation)
 from vision.contour import contour_candidates, merged_candidates
@@ -63,6 +66,7 @@ from vision.rbrown import rbrown_candidates
 from vision.recipes import Recipe
 from vision.refine import Refined, ellipse_change, outermost_ellipse, refine
 from vision.tube import tube_choice
+from vision.wall_ramp import inner_points_clear_of_wall
 
 __all__ = ["Ellipse", "Detection", "detect_core"]
 
@@ -207,26 +211,50 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     (which uses only the border's part clear of the wall) starts the next one closer. Each pass
     must pass every check itself; when none does, the first pass's reason stands. One refused for
     its winding (the reel type) gets none: a pass on the same core cannot change that. ``passes``
-    (a view's further passes' starts and whether they were ``shaped``, appended to) ends the passes
+    (a view's further passes' starts, whether ``shaped`` and settled, appended to) ends the passes
     at a start within :data:`SAME_START_PX` of one already made alike: other candidates' passes
     often meet on one border.
+
+    A faint outer border predicted by the inner border's pose is settled
+    (:func:`vision.faint.refine_faint`: the wall-biased inner pose predicts it several px off on one
+    side, and one narrowed pass stops half way to it), except for weaker evidence (``shaped``, or
+    a candidate only the faint refinement settles). When the candidate and its further passes are
+    all refused so, they are made again with the partner refined by one narrowed pass, as before
+    settling: settled, the two borders' fit may leave the outer border's own shape, biased
+    elsewhere, beyond the agreement check, or its support below the partner's share.
 
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
     refinement settles: a faint border's pose from it must be confirmed by the far end.
     """
+    settled: list = []
+    accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled)
+    if accepted is None and settled:  # its settled faint partner refused: as the single narrowed pass refines it
+        accepted, why_single = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown,
+                                            passes, None)
+        why = why_single if accepted is not None else why
+    return accepted, why
+
+
+def _with_passes(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
+                 hint: np.ndarray | None, seen: list | None, shaped: bool, grown: bool, passes: list | None,
+                 settle: list | None) -> tuple[Accepted | None, str]:
+    """The first pass of :func:`evaluate_candidate` and its further passes, the faint partner settled
+    (``settle`` a list, appended to when that was done; :func:`_evaluate`) or refined by one narrowed
+    pass (None); ``passes`` holds the starts made alike (``shaped``, settled or not)."""
     accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, confirm=shaped,
-                                   outside_in=not grown)
+                                   outside_in=not grown, settle=settle)
+    alike = (shaped, settle is not None)
     for _ in range(MORE_PASSES if recipe.both_borders else 0):
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
             break
         start = partner_ellipse(fit.pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
-        if start is None or (passes is not None and any(c == shaped and _same_start(start, p) for p, c in passes)):
+        if start is None or (passes is not None and any(c == alike and _same_start(start, p) for p, c in passes)):
             break
         if passes is not None:
-            passes.append((start, shaped))
+            passes.append((start, alike))
         again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
-                                          shaped)
+                                          shaped, settle=settle)
         if again is not None:
             return again, why_again
     return accepted, why
@@ -242,7 +270,7 @@ def _same_start(a: Ellipse, b: Ellipse) -> bool:
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
               hint: np.ndarray | None, seen: list | None, window_px: float | None = None, confirm: bool = False,
-              outside_in: bool = True
+              outside_in: bool = True, settle: list | None = None
               ) -> tuple[Accepted | None, str, ConcentricFit | None]:
     """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
     borders' two-border fit when one was made (also when a later check refuses).
@@ -250,6 +278,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     ``window_px`` is the candidate's refinement window (half-width, px); None: from the annulus's
     width. ``confirm``: a faint border's pose must be confirmed by the far end (as an unsettled
     candidate's). ``outside_in``: a strong candidate that does not refine is refined from outside in.
+    ``settle`` (a list): a faint outer border predicted by the inner one's pose is settled
+    (:func:`vision.faint.refine_faint`), and True appended, unless the candidate is weaker evidence
+    (``confirm`` or unsettled); None: refined by one narrowed pass.
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -285,7 +316,10 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     partner = evidence.inner_curve if border == "outer" else evidence.outer_curve
     gap_p = abs(partner.axes_px[1] - ref.image.axes_px[1]) / 2.0
     if recipe.both_borders and border == "inner":  # the faint outer border, near where the inner one puts it
-        other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)))
+        settling = settle is not None and not (unsettled or confirm)
+        if settling:
+            settle.append(True)
+        other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)), settling)
     else:
         other = refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
     if other is not None and (other.residual_px > recipe.max_residual_px
@@ -389,13 +423,17 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
 
     A faint outer border's edge sits a little off its true radius, so it gives the axis by its
     shape and leaves the distance to the inner border's known radius. Of the inner border only
-    the points clear of the lit tube wall (:func:`vision.border.clear_of_wall`, by the inner
-    border's own pose) are fitted: beside the wall the refinement may follow the wall's far edge
-    instead. The fit must hold both borders' points (RMS below the recipe's residual), put the
-    outer border within :data:`FAINT_RADIUS_REL` of its radius (the inner border taken for the
-    outer is 10 % off), and its axis must agree within :data:`OUTER_AGREEMENT_RAD` with the outer
-    border's own closed-form pose and within :data:`INNER_AGREEMENT_RAD` with the inner border's
-    (a gross check only: the lit wall biases the inner border's shape).
+    the points clear of the lit tube wall are fitted (by the inner border's own pose,
+    :func:`vision.border.wall_slope`): those where the ray past the border heads inwards, and where
+    it heads outwards below :data:`vision.border.WALL_SLOPE_MAX` (the wall behind seen grazing, dim)
+    the face's step onto the wall's ramp (:func:`vision.wall_ramp.face_edge_beside_wall`; the
+    steepest step lies inside the border there, all on one side of the hole); beside the lit wall
+    the refinement may follow the wall's far edge instead. The fit must hold both borders' points
+    (RMS below the recipe's residual), put the outer border within :data:`FAINT_RADIUS_REL` of its
+    radius (the inner border taken for the outer is 10 % off), and its axis must agree within
+    :data:`OUTER_AGREEMENT_RAD` with the outer border's own closed-form pose and within
+    :data:`INNER_AGREEMENT_RAD` with the inner border's (a gross check only: the lit wall biases
+    the inner border's shape).
 
     Where the tube's far end shows clearly (:func:`_pinned_by_far_rim`, searched from the fit's
     axis, else the hint's), the pose is instead the inner border's clear points and the far rim's
@@ -417,11 +455,10 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     if start is None:
         return None, f"inner border: {why}", None
     start = CirclePose(start.center * ratio, start.normal)
-    clear = clear_of_wall(ref_i.points_ideal, camera.K, start)
-    if clear.sum() < MIN_CLEAR_POINTS:
+    inner_pts = inner_points_clear_of_wall(image_f, camera, ref_i, start)
+    if len(inner_pts) < MIN_CLEAR_POINTS:
         return None, "too little of the inner border is clear of the lit tube wall", None
-    fit = fit_concentric([(ref_o.points_ideal, outer_r), (ref_i.points_ideal[clear], ratio * outer_r)], camera.K,
-                         start, free=0)
+    fit = fit_concentric([(ref_o.points_ideal, outer_r), (inner_pts, ratio * outer_r)], camera.K, start, free=0)
     holds = fit is not None and fit.rms_px <= recipe.max_residual_px
     if holds:
         off = fit.radii[0] / outer_r - 1.0
@@ -429,7 +466,7 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
             return fit, (f"the outer border fits a radius {off:+.1%} off the core's "
                          f"(limit {FAINT_RADIUS_REL:.0%})"), None
     base = fit.pose if holds else start
-    pinned, rim = _pinned_by_far_rim(ref_i.points_ideal[clear], camera, recipe, image_f, base.center,
+    pinned, rim = _pinned_by_far_rim(inner_pts, camera, recipe, image_f, base.center,
                                      (base.normal, hint))
     if pinned is not None:
         if not holds:  # the outer border's shape is off; it must still lie at the core's radius

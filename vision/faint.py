@@ -8,7 +8,11 @@ place is known to a few px from its concentric partner (the strong inner border)
 normals of the predicted curve only the normals whose whole window steps with the dominant sign
 (the film darker than the face there, not a streak) are taken, the strongest step of that sign
 on each is located to sub-pixel, the points are fitted robustly, the window is narrowed round
-that fit once, and the undistorted points are fitted as in :func:`vision.refine.refine`. The
+that fit once or, for a partner predicted by the other border's pose, re-centred on each new fit
+until it settles (the inner border's own pose, biased by the tube wall, predicts the outer border
+several px off on one side, which leaves the true edge near the window's end, and a single
+narrowed pass stops halfway towards it: on the benchmark's far views 0.5 to 1.4 px inside, all on
+one side), and the undistorted points are fitted as in :func:`vision.refine.refine`. The
 envelope's inner border, patchy beside the lit tube wall, is refined so too when it does not
 settle under :func:`vision.refine.refine` (the partner, pose and tube checks then decide).
 """
@@ -20,10 +24,13 @@ import numpy as np
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
 from vision.fits import robust_fit
-from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, noise_level,
+from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, ellipse_change, noise_level,
                            refined_from_points, subpixel_offsets)
 
-NARROW_PX = 2.5      # half-width of the second pass round the first fit, px
+NARROW_PX = 2.5      # half-width of the narrowed passes round the previous fit, px
+NARROW_PASSES = 6    # at most this many narrowed passes (each moves about half the way left to the edge)
+SETTLED_PX = 0.1     # the narrowed passes stop when the fit changes less than this (centre, semi-axes), px:
+                     # above the change of a settled fit from pass to pass (0.05 to 0.1 px on the far views)
 MIN_POINTS = 20
 STEP_SHARE = 0.3     # a normal's total step across the window, of the median one, for it to count
 PEAK_SHARE = 0.35    # a normal's strongest step, of the median one (as vision.refine keeps them)
@@ -63,8 +70,8 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tupl
     return base[rows] + normal[rows] * s[:, None], contrast
 
 
-def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, half_width: float
-                 ) -> Refined | None:
+def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, half_width: float,
+                 settle: bool = False) -> Refined | None:
     """Refine a faint border near ``predicted`` (full-resolution image px).
 
     Parameters
@@ -72,20 +79,29 @@ def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, hal
     half_width : float
         Half-length of the first window along the normals, px: below the distance to any other
         border (the concentric partner), above the uncertainty of ``predicted``.
+    settle : bool
+        Re-centre the narrowed window on each new fit until it settles (changes less than
+        :data:`SETTLED_PX`), for a prediction that may be several px off on one side (a partner
+        predicted by the other border's pose); when it has not settled after
+        :data:`NARROW_PASSES` passes (it wanders, as along an occluder's edge or a wrong edge), or a
+        further pass fails, the first narrowed pass's fit stands, as without ``settle``.
 
     Returns
     -------
     Refined or None
         As :func:`vision.refine.refine`; None when too few normals show the border.
     """
-    e = predicted
-    for width in (half_width, min(NARROW_PX, half_width)):
+    e, once = predicted, None
+    for n, width in enumerate([half_width] + [min(NARROW_PX, half_width)] * (NARROW_PASSES if settle else 1)):
         pts, contrast = dominant_steps(image, e, width)
         if len(pts) < MIN_POINTS:
-            return None
+            break
         fit = robust_fit(pts)
         if fit is None:
-            return None
-        e, keep = fit
-        pts = pts[keep]
-    return refined_from_points(e, pts, contrast, camera)
+            break
+        previous, (e, keep) = e, fit
+        found = (e, pts[keep], contrast)
+        once = found if n == 1 else once
+        if n > 0 and ellipse_change(previous, e) < SETTLED_PX:
+            return refined_from_points(*found, camera)
+    return None if once is None else refined_from_points(*once, camera)

@@ -5,6 +5,7 @@ import numpy as np
 from fakes.camera import true_camera_model
 from tests.integration.test_more_passes import _bench_view
 import vision.detect as detect
+from vision.border import clear_of_wall
 from vision.detect import detect_core, evaluate_candidate
 from vision.edges import WorkImage
 from vision.hint_hough import hinted_candidates
@@ -32,8 +33,12 @@ def test_a_faint_border_pose_from_a_hint_shaped_candidate_needs_the_far_end_to_c
     # the candidate is within 2 px of the inner border, but its refinement settles 3 deg off
     # (the lit tube wall's edge taken for part of the border): not contradicted by the far end,
     # yet not confirmed by it either. (With the far rim's points found, they pin the pose within
-    # 0.3 deg here: left out, this is a view whose far end is too dim for them.)
+    # 0.3 deg here: left out, this is a view whose far end is too dim for them. The inner border's
+    # points beside the dim wall are left as refined, as before vision.wall_ramp: the ramp's points
+    # leave the outer border's own axis 1.4 deg off the fit, which refuses the loose candidate too.)
     monkeypatch.setattr(detect, "far_rim_points", lambda *args: None)
+    monkeypatch.setattr(detect, "inner_points_clear_of_wall", lambda image, camera, inner, pose:
+                        inner.points_ideal[clear_of_wall(inner.points_ideal, camera.K, pose)])
     image, truth, hint = _bench_view(71)
     recipe = builtin_recipe("envelope")
     cand = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[0]
