@@ -24,7 +24,7 @@ import numpy as np
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, on_plane, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
-from vision.fits import fit_direct
+from vision.fits import fit_direct, median
 from vision.refine import Refined, edge_profiles
 from vision.tube import FACE_BAND, WINDING_RADIUS, face_seen, wall_depth
 
@@ -79,7 +79,7 @@ def edge_strength(image: np.ndarray, curve: Ellipse, half_width: float, n: int =
     mean_abs = np.abs(deriv).mean(axis=0)
     near = np.abs(offsets) <= TOLERANCE_PX
     far = np.abs(offsets) >= TOLERANCE_PX + 1.0
-    return float(mean_abs[near].max() - np.median(mean_abs[far]))
+    return float(mean_abs[near].max() - median(mean_abs[far]))
 
 
 def border_evidence(image: np.ndarray, camera: CameraModel, found: Refined, pose_as_outer: CirclePose,
@@ -149,7 +149,7 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     ok = np.isfinite(a)
     if ok.sum() < n // 4:
         return None, False
-    a_all = float(np.median(a[ok]))
+    a_all = median(a[ok])
     sample = deep & np.isfinite(hole) & ok[None, :]
     if sample.sum() < MIN_DEEP_SAMPLES:
         return None, False
@@ -303,7 +303,7 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     seen = np.isfinite(per_angle)
     if seen.sum() < 45:
         return "too little of the core's annulus in the image"
-    mid = float(np.median(per_angle[seen]))
+    mid = median(per_angle[seen])
     clear = seen & ~covered_angles(per_angle, outside, mid)
     if clear.sum() < MIN_UNCOVERED * seen.sum():
         return f"the core's annulus is covered at {1 - clear.sum() / seen.sum():.0%} of the angles"

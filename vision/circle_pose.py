@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision import lapack
 from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix, unit_circle
 
 
@@ -41,7 +42,7 @@ def circle_poses(ellipse: Ellipse, K: np.ndarray, radius: float) -> tuple[Circle
     C = conic_matrix(conic_from_ellipse(ellipse))
     Q = K.T @ C @ K
     Q = Q / np.abs(Q).max()
-    w, V = np.linalg.eigh(Q)
+    w, V = lapack.eigh(Q)
     if (w > 0).sum() == 1:  # make two eigenvalues positive
         w, V = -w[::-1], V[:, ::-1]
     if not (w[2] >= w[1] > 0 > w[0]):
@@ -114,7 +115,7 @@ def pose_spread(ellipse: Ellipse, cov: np.ndarray, K: np.ndarray, radius: float,
     """
     if cov is None or not np.all(np.isfinite(cov)):
         return None
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    w, V = lapack.eigh(0.5 * (cov + cov.T))
     L = V * np.sqrt(np.clip(w, 0.0, None))
     rng = np.random.default_rng(seed)
     p0 = np.array([*ellipse.center_px, ellipse.axes_px[0] / 2, ellipse.axes_px[1] / 2,
@@ -165,7 +166,7 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     ``dHi = a b^T``, ``du = a (b . p)``.
     """
     x, y = plane_basis(normal)
-    Hi = np.linalg.inv(K @ np.column_stack([x, y, center]))
+    Hi = lapack.inv(K @ np.column_stack([x, y, center]))
     u = pts[:, :2] @ Hi[:, :2].T + Hi[:, 2]
     D = np.ones((len(pts), 3))  # diag(1, 1, -r^2) per point
     D[:, 2] = -(radii * radii)
@@ -240,7 +241,7 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
     for _ in range(GN_MAX_ITERATIONS):
         Jw = J / np.sqrt(1.0 + (r / f_scale) ** 2)[:, None]  # rows times rho'(r^2)
         try:
-            step = -np.linalg.solve(Jw.T @ J, Jw.T @ r)
+            step = -lapack.solve(Jw.T @ J, Jw.T @ r)
         except np.linalg.LinAlgError:
             return None
         for _ in range(6):
@@ -337,7 +338,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         return None
     m = len(r)
     try:
-        cov = np.linalg.inv(J.T @ J)[:5, :5] * float((r ** 2).sum()) / max(m - npar, 1)
+        cov = lapack.inv(J.T @ J)[:5, :5] * float((r ** 2).sum()) / max(m - npar, 1)
     except np.linalg.LinAlgError:
         return None
     ray = c / np.linalg.norm(c)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision import lapack
+
 
 @dataclass(frozen=True)
 class Ellipse:
@@ -121,7 +123,7 @@ def ellipse_from_conic(coeffs: np.ndarray) -> Ellipse | None:
     v0 = (2 * A * E - B * D) / disc
     # value of the conic at the centre; the ellipse is {Q(x - x0) = -Fc} with Q the quadratic part
     Fc = A * u0 ** 2 + B * u0 * v0 + C * v0 ** 2 + D * u0 + E * v0 + F
-    w, V = np.linalg.eigh(np.array([[A, B / 2], [B / 2, C]]))
+    w, V = lapack.eigh(np.array([[A, B / 2], [B / 2, C]]))
     semi = -Fc / w
     if Fc == 0 or not (semi[0] > 0 and semi[1] > 0):
         return None

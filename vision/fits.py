@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vision import lapack
 from vision.ellipse import Ellipse, conic_from_ellipse, ellipse_from_conic, sampson_distance
 
 
@@ -68,18 +69,17 @@ def fit_direct(pts: np.ndarray) -> np.ndarray | None:
     x, m, s = _normalise(pts)
     S1, S2, S3 = _scatter(x)
     try:
-        T = -np.linalg.solve(S3, S2.T)
+        T = -lapack.solve(S3, S2.T)
     except np.linalg.LinAlgError:
         return None
     M = S1 + S2 @ T
     M = M[::-1] * _C1_INV  # C1^-1 M with C1 = [[0,0,2],[0,-1,0],[2,0,0]]
-    w, V = np.linalg.eig(M)
-    V = np.real(V)
+    w, V = lapack.eig_real(M)
     cond = 4 * V[0] * V[2] - V[1] * V[1]
     ok = np.flatnonzero(cond > 0)
     if ok.size == 0:
         return None
-    a1 = V[:, ok[np.argmin(np.abs(np.real(w[ok])))] if ok.size > 1 else ok[0]]
+    a1 = V[:, ok[np.argmin(np.abs(w[ok]))] if ok.size > 1 else ok[0]]
     return _denormalise(np.concatenate([a1, T @ a1]), m, s)
 
 
@@ -95,10 +95,10 @@ def fit_bookstein(pts: np.ndarray) -> np.ndarray | None:
     D1 = D1 * np.array([1.0, np.sqrt(0.5), 1.0])  # so that the constraint is |v1| = 1
     S11, S12, S22 = D1.T @ D1, D1.T @ D2, D2.T @ D2
     try:
-        T = -np.linalg.solve(S22, S12.T)
+        T = -lapack.solve(S22, S12.T)
     except np.linalg.LinAlgError:
         return None
-    w, V = np.linalg.eigh(S11 + S12 @ T)
+    w, V = lapack.eigh(S11 + S12 @ T)
     v1 = V[:, 0]
     v2 = T @ v1
     return _denormalise(np.concatenate([v1 * np.array([1.0, np.sqrt(0.5), 1.0]), v2]), m, s)
@@ -151,7 +151,7 @@ def fit_geometric(pts: np.ndarray, start: Ellipse, iterations: int = 20, tol: fl
             H = H0 - (gJ.T / gg) @ gJ  # Schur complement of the diagonal phi block
             H[np.diag_indices(5)] *= 1 + lam
             try:
-                dp = -np.linalg.solve(H, b0 - gJ.T @ (gr / gg))
+                dp = -lapack.solve(H, b0 - gJ.T @ (gr / gg))
             except np.linalg.LinAlgError:
                 return None
             dphi = -(gr + gJ @ dp) / gg
@@ -232,7 +232,7 @@ def geometric_covariance(pts: np.ndarray, e: Ellipse) -> np.ndarray | None:
     dof = max(len(pts) - 5, 1)
     sigma2 = float((r ** 2).sum()) / dof
     try:
-        return sigma2 * np.linalg.inv(H)
+        return sigma2 * lapack.inv(H)
     except np.linalg.LinAlgError:
         return None
 
@@ -250,12 +250,16 @@ def rms_residual(e: Ellipse, pts: np.ndarray) -> float:
 
 
 def median(x: np.ndarray) -> float:
-    """Median of the finite 1-D array ``x``: :func:`numpy.median`'s value without its overhead."""
+    """Median of the finite 1-D array ``x``: :func:`numpy.median`'s value without its overhead.
+
+    One partition round the upper middle value, the lower one the largest value before it
+    (NumPy's partition round both middle indices at once costs several times one round one).
+    """
     h = x.size // 2
+    p = np.partition(x, h)
     if x.size % 2:
-        return float(np.partition(x, h)[h])
-    p = np.partition(x, (h - 1, h))
-    return float((p[h - 1] + p[h]) / 2)
+        return float(p[h])
+    return float((p[:h].max() + p[h]) / 2)
 
 
 def percentile(x: np.ndarray, pct: float) -> np.floating:

@@ -20,6 +20,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, ring_points
+from vision.fits import median
 
 RADII = np.linspace(0.80, 0.985, 8)  # of the inner radius, front-face sample rings
 ANGLES = 120
@@ -41,7 +42,7 @@ def face_seen(face: np.ndarray) -> np.ndarray:
     ok = np.isfinite(face)
     if not ok.any():
         return ok
-    mid = float(np.median(face[ok]))
+    mid = median(face[ok])
     return ok & (np.abs(np.where(ok, face, mid) - mid) <= FACE_BAND * mid)
 
 

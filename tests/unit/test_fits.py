@@ -85,10 +85,28 @@ def test_goodness_and_robust_fit_reject_outliers():
     assert _close(got, e, 0.2, 0.2)
 
 
-@pytest.mark.parametrize("n", [1, 2, 7, 8, 151, 360])
-def test_median_is_numpys(n):
-    x = np.random.default_rng(n).normal(size=n)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 151, 360, 43_560])
+def test_median_is_numpys(n, dtype):
+    x = np.random.default_rng(n).normal(size=n).astype(dtype)
     assert median(x) == float(np.median(x))
+    x[: n // 3] = np.round(x[: n // 3])  # ties
+    assert median(x) == float(np.median(x))
+
+
+def test_median_partitions_round_one_index(monkeypatch):
+    """NumPy's partition round two indices at once costs several times one round one (a refinement's
+    noise level is the median of some 40 000 values)."""
+    kths, partition = [], np.partition
+
+    def recorded(a, kth, *args, **kwargs):
+        kths.append(kth)
+        return partition(a, kth, *args, **kwargs)
+
+    monkeypatch.setattr(np, "partition", recorded)
+    x = np.random.default_rng(0).normal(size=1000)
+    assert median(x) == float(np.sort(x)[499:501].mean())
+    assert kths and all(np.ndim(k) == 0 for k in kths)
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
