@@ -38,10 +38,8 @@ _VECTOR_DOUBLES = np.array([1.0, 2.0, 1.0, 2.0, 2.0, 1.0])
 
 def _denormalise(coeffs: np.ndarray, m: np.ndarray, s: float) -> np.ndarray:
     """Conic in normalised coords (x = (p - m) / s) to pixel coords p."""
-    T = np.zeros((3, 3))
-    T[0, 0] = T[1, 1] = 1 / s
-    T[:2, 2] = -m / s
-    T[2, 2] = 1.0
+    m0, m1 = m.tolist()
+    T = np.array([[1 / s, 0.0, -m0 / s], [0.0, 1 / s, -m1 / s], [0.0, 0.0, 1.0]])
     P = T.T @ (coeffs[_CONIC_INDEX] * _CONIC_HALVES) @ T
     out = P.ravel()[_VECTOR_INDEX] * _VECTOR_DOUBLES
     return out / np.sqrt(out @ out)
@@ -75,11 +73,11 @@ def fit_direct(pts: np.ndarray) -> np.ndarray | None:
     M = S1 + S2 @ T
     M = M[::-1] * _C1_INV  # C1^-1 M with C1 = [[0,0,2],[0,-1,0],[2,0,0]]
     w, V = lapack.eig_real(M)
-    cond = 4 * V[0] * V[2] - V[1] * V[1]
-    ok = np.flatnonzero(cond > 0)
-    if ok.size == 0:
+    (v0, v1, v2), w = V.tolist(), w.tolist()  # three values each: Python floats, the same arithmetic
+    ok = [j for j in range(3) if 4 * v0[j] * v2[j] - v1[j] * v1[j] > 0]
+    if not ok:
         return None
-    a1 = V[:, ok[np.argmin(np.abs(w[ok]))] if ok.size > 1 else ok[0]]
+    a1 = V[:, min(ok, key=lambda j: abs(w[j]))]  # the first of equals, as numpy.argmin
     return _denormalise(np.concatenate([a1, T @ a1]), m, s)
 
 

@@ -45,8 +45,9 @@ def eig_real(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     wr, wi, _, vr, info = lapack.dgeev(a, compute_vl=0, lwork=_eig_work(len(a)))
     if info != 0:
         raise LinAlgError("Eigenvalues did not converge")
-    for j in np.flatnonzero(wi > 0):  # a complex pair: columns j, j+1 hold the real and imaginary parts
-        vr[:, j + 1] = vr[:, j]
+    for j, imag in enumerate(wi.tolist()):
+        if imag > 0:  # a complex pair: columns j, j+1 hold the real and imaginary parts
+            vr[:, j + 1] = vr[:, j]
     return wr, vr
 
 
