@@ -1,7 +1,8 @@
 """numpy.linalg's ``solve``, ``inv``, ``eig`` and ``eigh`` of small real matrices, at a fraction of its cost.
 
 The LAPACK drivers numpy.linalg calls (``dgesv``, ``dgeev`` with its optimal workspace, ``dsyevd`` of
-the lower triangle), through :mod:`scipy.linalg.lapack`, so the same values to the last bit, and
+the lower triangle), through :mod:`scipy.linalg.lapack`, so the same values (to the last bit while numpy's and scipy's
+wheels bundle one OpenBLAS version, as 0.3.30 here), and
 :class:`numpy.linalg.LinAlgError` where numpy.linalg raises it; without numpy.linalg's argument checks
 and conversions, which for 2x2 to 6x6 matrices cost several times the LAPACK call itself (``eig``
 of a 3x3 matrix: some 45 us through numpy.linalg, 9 us here). Arguments are real float64 arrays:
