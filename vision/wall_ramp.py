@@ -97,11 +97,11 @@ def face_edge_beside_wall(image: np.ndarray, camera: CameraModel, border: Ellips
     its normal's fitted step from the face onto the wall's ramp.
 
     The blur is the one that best fits the normals heading inwards as a plain step (the shortest
-    ramp; the median over :data:`BLUR_NORMALS` of them); on a wall-side normal the model's ramp must brighten towards the border and end at most at
-    the face's level (the wall no brighter than the face), and it is taken only where it fits
-    :data:`RAMP_GAIN` times better than a plain step (the wall dark right behind the border: the
-    plain step's place). A wall-side normal counts when its step
-    lies inside the searched range and its face stands over its darkest by at least
+    ramp; the median over :data:`BLUR_NORMALS` of them). On a wall-side normal the model's ramp must
+    brighten towards the border and end at most at the face's level (the wall no brighter than the
+    face), and it is taken only where it fits :data:`RAMP_GAIN` times better than a plain step (the
+    wall dark right behind the border: the plain step's place). A wall-side normal counts when its
+    step lies inside the searched range and its face stands over its darkest by at least
     :data:`MIN_RISE_SHARE` of the clear normals' step (an occluder's normal does not). Empty when
     fewer than :data:`MIN_CLEAR_NORMALS` normals clear of the wall are in the image.
     """
@@ -145,10 +145,13 @@ def inner_points_clear_of_wall(image: np.ndarray, camera: CameraModel, inner: Re
     slope = wall_slope(pts, camera.K, pose)
     beside = (slope >= 0.0) & (slope < WALL_SLOPE_MAX)
     model = face_edge_beside_wall(image, camera, inner.image, pose)
-    if len(model) and beside.any():
-        def radius_px(p: np.ndarray) -> float:
-            r = np.linalg.norm(on_plane(p, camera.K, pose) - pose.center, axis=1)
-            return float(np.median(r)) * camera.K[0, 0] / pose.center[2]
-        if radius_px(model) - radius_px(pts[beside]) > RAMP_SHIFT_PX:
-            return np.vstack([pts[slope < 0.0], model])
+    if len(model) and beside.any() and (_median_radius_px(model, camera, pose)
+                                        - _median_radius_px(pts[beside], camera, pose) > RAMP_SHIFT_PX):
+        return np.vstack([pts[slope < 0.0], model])
     return pts[slope < WALL_SLOPE_MAX]
+
+
+def _median_radius_px(points_ideal: np.ndarray, camera: CameraModel, pose: CirclePose) -> float:
+    """Median radius (px at the face's distance) of ``points_ideal`` (N, 2) on the plane of ``pose``."""
+    r = np.linalg.norm(on_plane(points_ideal, camera.K, pose) - pose.center, axis=1)
+    return float(np.median(r)) * camera.K[0, 0] / pose.center[2]
