@@ -24,7 +24,9 @@ faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by t
 not contradicted; one refused after its two borders' fit gets further passes, each from where the
 last fit puts the inner border, in a narrow window; the faint outer partner the inner border
 predicts is settled (:mod:`vision.faint`), and when that candidate and its passes are all refused,
-they are made again with the partner refined by one narrowed pass. Which of the two pose solutions
+they are made again with the partner refined by one narrowed pass; a faint outer partner refused
+so (in a dark view, seen only on the film's bright streaks) is refined with each sign of step, and
+then the pose must be confirmed by the far end. Which of the two pose solutions
 is real is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which
 must not contradict each other. When no candidate of the contour method passes, its contours merged with an
 occluder are looked at too (a neighbour's face may have been the only proper contour). When no
@@ -223,6 +225,10 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     settling: settled, the two borders' fit may leave the outer border's own shape, biased
     elsewhere, beyond the agreement check, or its support below the partner's share.
 
+    A faint outer partner refused as its dominant sign of step refines it is refined as brighter
+    and as darker outside (:func:`_either_sign`), and the candidate is then weaker evidence, as one
+    only the faint refinement settles.
+
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
     refinement settles: a faint border's pose from it must be confirmed by the far end.
@@ -319,12 +325,13 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         settling = settle is not None and not (unsettled or confirm)
         if settling:
             settle.append(True)
-        other = refine_faint(image_f, camera, partner, float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0)), settling)
+        window = float(np.clip(FAINT_WINDOW * gap_p, 2.0, 12.0))
+        other = _usable(refine_faint(image_f, camera, partner, window, settling), recipe, image_f.shape)
+        if other is None:  # the film's contrast not the sign most normals' strongest steps have
+            other, unsettled = _either_sign(image_f, camera, partner, window, settling, recipe), True
     else:
-        other = refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0)))
-    if other is not None and (other.residual_px > recipe.max_residual_px
-                              or seen_support(other.image, other.support, image_f.shape) < PARTNER_SUPPORT):
-        other = None
+        other = _usable(refine(image_f, camera, partner, float(np.clip(0.3 * gap_p, 2.0, 8.0))), recipe,
+                        image_f.shape)
     ref_o, ref_i = (ref, other) if border == "outer" else (other, ref)
     faint_fit, rim = None, None
     if recipe.both_borders:
@@ -386,6 +393,30 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread, rim), "",
             faint_fit)
+
+
+def _usable(ref: Refined | None, recipe: Recipe, shape: tuple[int, int]) -> Refined | None:
+    """``ref`` when it counts as the candidate's other border (its fit residual within the recipe's and
+    :data:`PARTNER_SUPPORT` of the part of it in the image refined), else None."""
+    if ref is None or ref.residual_px > recipe.max_residual_px or seen_support(ref.image, ref.support,
+                                                                                shape) < PARTNER_SUPPORT:
+        return None
+    return ref
+
+
+def _either_sign(image_f: np.ndarray, camera: CameraModel, predicted: Ellipse, window: float, settle: bool,
+                 recipe: Recipe) -> Refined | None:
+    """The faint outer border near ``predicted`` refined as brighter and as darker outside
+    (:func:`vision.faint.refine_faint`), the usable one (:func:`_usable`) of larger support, or None.
+
+    In a dark view the film is a little darker than the face at most angles, too little for a
+    normal to count, while its bright streaks step up from the face: each normal's strongest step,
+    noise there, is more often of the sign that does not show the border.
+    """
+    refs = [_usable(refine_faint(image_f, camera, predicted, window, settle, p), recipe, image_f.shape)
+            for p in (1.0, -1.0)]
+    refs = [r for r in refs if r is not None]
+    return max(refs, key=lambda r: r.support) if refs else None
 
 
 def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, K: np.ndarray,

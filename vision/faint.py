@@ -14,7 +14,9 @@ several px off on one side, which leaves the true edge near the window's end, an
 narrowed pass stops halfway towards it: on the benchmark's far views 0.5 to 1.4 px inside, all on
 one side), and the undistorted points are fitted as in :func:`vision.refine.refine`. The
 envelope's inner border, patchy beside the lit tube wall, is refined so too when it does not
-settle under :func:`vision.refine.refine` (the partner, pose and tube checks then decide).
+settle under :func:`vision.refine.refine` (the partner, pose and tube checks then decide). The
+sign of the steps may also be given: in a dark view the film darker than the face hardly shows, and
+the border does only where its bright streaks step up from the face.
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ STEP_SHARE = 0.3     # a normal's total step across the window, of the median on
 PEAK_SHARE = 0.35    # a normal's strongest step, of the median one (as vision.refine keeps them)
 
 
-def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tuple[np.ndarray, float]:
-    """Sub-pixel points of the strongest step of the dominant sign along the normals of ``curve``.
+def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float, polarity: float | None = None
+                   ) -> tuple[np.ndarray, float]:
+    """Sub-pixel points of the strongest step of the dominant sign (or of ``polarity``'s: > 0
+    brighter outside) along the normals of ``curve``.
 
     A normal counts when its strongest step stands :data:`vision.refine.NOISE_SIGMAS` robust
     sigmas above the derivative's noise and :data:`PEAK_SHARE` of the median strongest step, and
@@ -52,8 +56,9 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tupl
     base, normal, offsets, deriv = edge_profiles(image, curve, half_width, NORMALS)
     if len(base) == 0:
         return np.zeros((0, 2)), 0.0
-    strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
-    polarity = 1.0 if np.median(strongest) >= 0 else -1.0
+    if polarity is None:
+        strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
+        polarity = 1.0 if np.median(strongest) >= 0 else -1.0
     d = deriv * polarity
     k = np.argmax(d, axis=1)
     rows = np.arange(len(d))
@@ -71,7 +76,7 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float) -> tupl
 
 
 def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, half_width: float,
-                 settle: bool = False) -> Refined | None:
+                 settle: bool = False, polarity: float | None = None) -> Refined | None:
     """Refine a faint border near ``predicted`` (full-resolution image px).
 
     Parameters
@@ -85,6 +90,9 @@ def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, hal
         predicted by the other border's pose); when it has not settled after
         :data:`NARROW_PASSES` passes (it wanders, as along an occluder's edge or a wrong edge), or a
         further pass fails, the first narrowed pass's fit stands, as without ``settle``.
+    polarity : float or None
+        The border's contrast, > 0 brighter outside; None: each pass's dominant sign
+        (:func:`dominant_steps`).
 
     Returns
     -------
@@ -93,7 +101,7 @@ def refine_faint(image: np.ndarray, camera: CameraModel, predicted: Ellipse, hal
     """
     e, once = predicted, None
     for n, width in enumerate([half_width] + [min(NARROW_PX, half_width)] * (NARROW_PASSES if settle else 1)):
-        pts, contrast = dominant_steps(image, e, width)
+        pts, contrast = dominant_steps(image, e, width, polarity)
         if len(pts) < MIN_POINTS:
             break
         fit = robust_fit(pts)

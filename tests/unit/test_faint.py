@@ -35,6 +35,27 @@ def test_a_border_of_changing_contrast_is_refined_where_it_is():
     assert ref.residual_px < 0.5
 
 
+def test_a_dark_border_shown_by_its_bright_streaks_is_refined_with_their_sign():
+    # a dark view: the film a little darker than the face at most angles (too little for a normal to
+    # count), its streaks brighter; noise makes most normals' strongest step darker outside
+    truth = _view(0.85, 10.0, 0.4)
+    rng = np.random.default_rng(5)
+    dark = draw_core(truth, rng, levels=(5, 20, 18), noise=0.8, blur=1.5).astype(np.float32)
+    bright = draw_core(truth, rng, levels=(5, 20, 45), noise=0.8, blur=1.5).astype(np.float32)
+    true_outer = _border(truth, 0.085)
+    cx, cy = true_outer.center_px
+    v, u = np.mgrid[0:MODEL.height, 0:MODEL.width]
+    image = np.where(np.sin(5 * np.arctan2(v - cy, u - cx)) > 0.5, bright, dark)
+    predicted = type(true_outer)((true_outer.center_px[0] + 1.0, true_outer.center_px[1] - 0.8),
+                                 (true_outer.axes_px[0] - 1.5, true_outer.axes_px[1] + 1.0), true_outer.angle_deg)
+    assert refine_faint(image, MODEL, predicted, 6.0) is None  # the dominant sign's steps: noise
+    ref = refine_faint(image, MODEL, predicted, 6.0, polarity=1.0)
+    assert ref is not None and ref.contrast > 0
+    assert np.hypot(*np.subtract(ref.image.center_px, true_outer.center_px)) < 0.5
+    assert np.allclose(ref.image.axes_px, true_outer.axes_px, atol=1.0)
+    assert ref.support > PARTNER_SUPPORT
+
+
 def test_noise_is_not_a_border():
     truth = _view(0.6, 20.0, 0.4)
     flat = np.full((MODEL.height, MODEL.width), 90.0, np.float32)
