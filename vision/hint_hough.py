@@ -9,13 +9,14 @@ the hint, which leaves them circles to a fraction of a px). Each point votes alo
 gradient, both ways, for centres at the radii the recipe's size range allows; each of the best
 centre peaks gets the radius (within the size range at that centre: a border's radius there is
 about its image's semi-major axis over the cosine of its ray's angle to the hint) whose circle
-its radially facing points cover most; a peak covering enough of a circle gets its circle fitted
-(least squares) to the points on it that are clear of the lit tube wall (beside the wall the
-dark inside's outline is the wall's far edge, inside the border), and becomes the image ellipse
-(distorted px) of that circle, followed by its concentric partner as the outer border. The vote
-needs no particular part of a border, so a border hidden on half its perimeter (the envelope's
-inner border beside the lit tube wall) still has its centre. The hint only shapes the start: the
-candidate is refined on the image like any other.
+its radially facing points cover most, and then the best covered inside that one (the winding's
+outer edge round a dark reel may cover its circle better than the hole's border); each circle
+covered enough gets fitted (least squares) to the points on it that are clear of the lit tube
+wall (beside the wall the dark inside's outline is the wall's far edge, inside the border), and
+becomes the image ellipse (distorted px) of that circle, followed by its concentric partner as the
+outer border. The vote needs no particular part of a border, so a border hidden on half its
+perimeter (the envelope's inner border beside the lit tube wall) still has its centre. The hint
+only shapes the start: the candidate is refined on the image like any other.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ VOTE_STEP = 2            # px between the radii a point votes at (each line of v
 PEAKS = 3                # centre peaks examined, best first
 RADIAL_COS = np.cos(np.deg2rad(12.0))  # a point counts for a circle when its normal is this close to radial
 MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover
+NESTED = 2               # circles kept about one centre peak, each inside the last
 CENTRE_SEARCH_PX = 4    # a peak's circle centred within this of it (px of the turned view)
 INLIER_PX = 1.5         # a circle's points (its least-squares fit's) within this of it, px of the turned view
 MIN_FIT_POINTS = 20     # points of a circle's least-squares fit
@@ -198,21 +200,35 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
         peak = np.array([ix + 0.5, iy + 0.5]) + origin
         stretch = np.linalg.norm(_ray(peak, fv, pp))  # 1 / cos of its ray's angle to the hint
         sizes = radii[(radii >= r_lo * stretch) & (radii <= r_hi_axis * stretch)]
-        if len(sizes) < 3:
-            continue
-        centre, rho, coverage = best_circle(q, normal, peak, sizes, density)
-        if coverage < MIN_COVERAGE:
-            continue
-        circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp)
-        if circle is None:
-            continue
-        centre, rho = circle
-        # the circle in the turned view at depth 1 (its centre's ray and radius there), and its
-        # concentric partner taken as the outer border (the dark hole's border is the one that shows)
-        face = CirclePose(R.T @ _ray(centre, fv, pp), hint)
-        for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio)):
-            e = partner_ellipse(face, rho / fv, ratio, camera)
-            if e is not None and border_shape_reason(e, recipe) is None:
-                found.append((-coverage, rank, e))
+        for centre, rho, coverage in _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio):
+            circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp)
+            if circle is None:
+                continue
+            centre, rho = circle
+            # the circle in the turned view at depth 1 (its centre's ray and radius there), and its
+            # concentric partner taken as the outer border (the dark hole's border is the one that shows)
+            face = CirclePose(R.T @ _ray(centre, fv, pp), hint)
+            for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio)):
+                e = partner_ellipse(face, rho / fv, ratio, camera)
+                if e is not None and border_shape_reason(e, recipe) is None:
+                    found.append((-coverage, rank, e))
     found.sort(key=lambda c: c[:2])
     return [e for _, _, e in found]
+
+
+def _nested_circles(pts: np.ndarray, normal: np.ndarray, peak: np.ndarray, sizes: np.ndarray, density: float,
+                    ratio: float) -> list[tuple[np.ndarray, float, float]]:
+    """The circles about a centre ``peak`` (2,) px covered by at least :data:`MIN_COVERAGE` of their
+    perimeter (:func:`best_circle` of ``pts`` (N, 2) px, unit ``normal`` (N, 2), radii ``sizes`` (R,)
+    px, ``density``): the best covered, then the best covered of the radii inside ``ratio`` (the
+    core's inner to outer radius) times it, up to :data:`NESTED` circles, each (centre (2,), radius,
+    coverage). A circle concentric with the core and outside it (the winding's outer edge, whole
+    round a dark reel) may be covered better than the dark hole's border, which lies inside."""
+    circles = []
+    while len(sizes) >= 3 and len(circles) < NESTED:
+        centre, rho, coverage = best_circle(pts, normal, peak, sizes, density)
+        if coverage < MIN_COVERAGE:
+            break
+        circles.append((centre, rho, coverage))
+        sizes = sizes[sizes < ratio * rho]
+    return circles

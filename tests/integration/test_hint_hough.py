@@ -5,12 +5,14 @@ import numpy as np
 from fakes.camera import true_camera_model
 from tests.integration.test_more_passes import _bench_view
 import vision.detect as detect
-from vision.border import clear_of_wall
+from vision.border import clear_of_wall, partner_ellipse
+from vision.circle_pose import CirclePose
 from vision.detect import detect_core, evaluate_candidate
 from vision.edges import WorkImage
 from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.recipes import builtin_recipe
+from vision.refine import ellipse_change
 
 MODEL = true_camera_model()
 
@@ -47,3 +49,15 @@ def test_a_faint_border_pose_from_a_hint_shaped_candidate_needs_the_far_end_to_c
     assert loose is not None and _axis_deg(loose.reel2cam, truth) > 2.0
     shaped, why = evaluate_candidate(cand, "hough", image_f, MODEL, recipe, hint, [], shaped=True)
     assert shaped is None and why
+
+
+def test_the_vote_looks_inside_a_better_covered_circle_about_the_cores_centre():
+    # a dark reel (set 8, view 47): about the core's centre the winding's outer edge, whole round the
+    # reel, covers more of its circle than the dark hole's border does of its own; that circle's
+    # ellipses are too large for the recipe, and no candidate came near the core before
+    image, truth, hint = _bench_view(47, 8)
+    recipe = builtin_recipe("envelope")
+    inner = partner_ellipse(CirclePose(truth.translation, truth.rotation[:, 2]), recipe.core_outer_diameter / 2.0,
+                            recipe.radius_ratio, MODEL)
+    cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[:detect.MAX_CANDIDATES]
+    assert min(ellipse_change(c, inner) for c in cands) < 4.0

@@ -14,7 +14,7 @@ from vision.detect import Detection, detect_core
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
-from vision.hint_hough import hinted_candidates
+from vision.hint_hough import MIN_COVERAGE, _nested_circles, hinted_candidates
 from vision.hough import hough_candidates
 from vision.rbrown import rbrown_candidates
 from vision.recipes import REEL_TYPES, builtin_recipe, load_recipe
@@ -311,3 +311,16 @@ def test_the_merged_contours_are_made_once_per_view(scene, monkeypatch):
     rec = builtin_recipe("tags")
     first = contour.merged_candidates(work, rec)
     assert contour.merged_candidates(work, rec) == first and len(calls) == 1
+
+
+def test_hint_vote_keeps_the_circle_inside_a_better_covered_one_about_the_same_centre():
+    # points 1 px apart on two concentric circles: the outer one whole, the inner one on 60 % of it
+    t_out = np.linspace(0.0, 2 * np.pi, 754, endpoint=False)
+    t_in = np.linspace(0.0, 1.2 * np.pi, 151, endpoint=False)
+    centre = np.array([200.0, 150.0])
+    radial = np.vstack([np.column_stack([np.cos(t_out), np.sin(t_out)]), np.column_stack([np.cos(t_in), np.sin(t_in)])])
+    pts = centre + radial * np.r_[np.full(len(t_out), 120.0), np.full(len(t_in), 40.0)][:, None]
+    circles = _nested_circles(pts, radial, centre, np.arange(30.0, 131.0), 1.0, 0.9)
+    assert len(circles) == 2
+    assert abs(circles[0][1] - 120.0) <= 1.0 and abs(circles[1][1] - 40.0) <= 1.0
+    assert circles[0][2] > circles[1][2] >= MIN_COVERAGE
