@@ -248,7 +248,7 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
 
 
 COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check;
-               # for the annulus check, where the winding just outside is that dark too)
+               # for the envelope's annulus check, where the winding just outside is that dark too)
 SATURATED = 254.0  # grey level of a mono8 image's clipped white
 
 
@@ -259,11 +259,14 @@ ANNULUS_MAX_OFF_STRONG = 0.4  # with two strong borders only a grossly misplaced
 OUTSIDE_RINGS = np.array([1.05, 1.1, 1.15])  # of the outer radius: the winding just outside the core
 MIN_UNCOVERED = 0.6  # of the annulus's angles in the image, left when the covered ones are left out (the
                      # median's face level bounds the covered ones below half; seen: up to a third)
+COVERED_STRONG = 1.0 - ANNULUS_BAND  # the annulus check's covered level for strong cores, whose winding is the
+                                     # brighter (the envelope's may be as dark as its face): darker than the
+                                     # face's band (a dark view's post at 0.71 of the face, 12/178)
 
 
-def covered_angles(annulus: np.ndarray, outside: np.ndarray, level: float) -> np.ndarray:
+def covered_angles(annulus: np.ndarray, outside: np.ndarray, level: float, share: float = COVERED) -> np.ndarray:
     """Which angles a dark occluder from outside the core covers: the runs of neighbouring angles
-    whose ``annulus`` (n,) is below :data:`COVERED` of ``level`` in which, at some angle, the winding
+    whose ``annulus`` (n,) is below ``share`` of ``level`` in which, at some angle, the winding
     just ``outside`` (n,) is that dark too (NaN: outside the image). The angles wrap round.
 
     An occluder crossing the core (a post, a strap) darkens the annulus and, where it comes in, the
@@ -274,18 +277,18 @@ def covered_angles(annulus: np.ndarray, outside: np.ndarray, level: float) -> np
     -------
     ndarray (n,) bool
     """
-    dark = np.isfinite(annulus) & (np.nan_to_num(annulus, nan=np.inf) < COVERED * level)
+    dark = np.isfinite(annulus) & (np.nan_to_num(annulus, nan=np.inf) < share * level)
     if dark.all():
-        return dark & bool(np.any(np.nan_to_num(outside, nan=np.inf) < COVERED * level))
+        return dark & bool(np.any(np.nan_to_num(outside, nan=np.inf) < share * level))
     start = int(np.argmin(dark))  # a clear angle: the runs start after it
     d = np.roll(dark, -start)
-    o = np.roll(np.nan_to_num(outside, nan=np.inf) < COVERED * level, -start)
+    o = np.roll(np.nan_to_num(outside, nan=np.inf) < share * level, -start)
     run = np.cumsum(~d)  # one label per run of dark angles (that of the clear angle before it)
     return np.roll(d & np.isin(run, run[d & o]), start)
 
 
 def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
-                   ratio: float, max_off: float = ANNULUS_MAX_OFF) -> str | None:
+                   ratio: float, max_off: float = ANNULUS_MAX_OFF, covered: float = COVERED) -> str | None:
     """Why the core's annulus is not all round where ``pose`` (of the OUTER border) puts it, or None.
 
     The annulus is the cardboard face between the two borders, evenly lit, so its middle (0.35 to
@@ -293,8 +296,8 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     image may be off its median by more than :data:`ANNULUS_BAND` of it. An ellipse
     that follows the outer border on one side and the inner one on the other (the borders merged
     where the annulus is thin) puts part of the "annulus" on the tube's lit inner wall or into the
-    dark hole, and fails. The angles a dark occluder from outside covers (:func:`covered_angles`)
-    are left out, as long as :data:`MIN_UNCOVERED` of them remain.
+    dark hole, and fails. The angles a dark occluder from outside covers (:func:`covered_angles`,
+    darker than ``covered`` of the median) are left out, as long as :data:`MIN_UNCOVERED` of them remain.
     """
     ri = ratio * outer_radius
     gap = outer_radius - ri
@@ -304,7 +307,7 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     if seen.sum() < 45:
         return "too little of the core's annulus in the image"
     mid = median(per_angle[seen])
-    clear = seen & ~covered_angles(per_angle, outside, mid)
+    clear = seen & ~covered_angles(per_angle, outside, mid, covered)
     if clear.sum() < MIN_UNCOVERED * seen.sum():
         return f"the core's annulus is covered at {1 - clear.sum() / seen.sum():.0%} of the angles"
     off = float(np.mean(np.abs(per_angle[clear] - mid) > ANNULUS_BAND * mid))

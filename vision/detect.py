@@ -50,8 +50,8 @@ import pinocchio as pin
 from calibration.camera_info import CameraModel
 from cell.errors import InputError
 from motion.pose import frame_with_z
-from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, annulus_reason, border_evidence,
-                           hole_reason, partner_ellipse, winding_reason)
+from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, COVERED, COVERED_STRONG, annulus_reason,
+                           border_evidence, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_distances, circle_poses,
                                 fit_concentric, mean_pose, on_plane, pose_spread, separation)
 from vision.contour import contour_candidates, merged_candidates
@@ -375,8 +375,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders,
                       main.residual_px)
     if not why:  # a faint outer border merges with the inner one where the annulus is thin
-        why = annulus_reason(image_f, camera, pose, outer_r, ratio,
-                             ANNULUS_MAX_OFF if recipe.both_borders else ANNULUS_MAX_OFF_STRONG)
+        max_off, covered = ((ANNULUS_MAX_OFF, COVERED) if recipe.both_borders else
+                            (ANNULUS_MAX_OFF_STRONG, COVERED_STRONG))
+        why = annulus_reason(image_f, camera, pose, outer_r, ratio, max_off, covered)
     if why:
         return None, why, faint_fit
     why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max)

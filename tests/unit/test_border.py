@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.border import (_ring_samples, annulus_reason, border_evidence, covered_angles, dark_hole_share,
-                           hole_reason, partner_ellipse, winding_reason)
+from vision.border import (COVERED_STRONG, _ring_samples, annulus_reason, border_evidence, covered_angles,
+                           dark_hole_share, hole_reason, partner_ellipse, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -142,6 +142,18 @@ def test_a_dark_post_across_the_annulus_is_an_occluder_not_an_uneven_annulus(cor
     assert "uneven" in annulus_reason(strapped, MODEL, off, RO, RATIO)
     wide = _strapped(image, truth, width_px=280).astype(np.float32)  # 45 % of the annulus covered
     assert "covered" in annulus_reason(wide, MODEL, right, RO, RATIO)
+
+
+def test_a_strong_cores_post_only_darker_than_the_faces_band_is_an_occluder_too(core):
+    """A post at 0.7 of the face's level (a dark view) is not covered at the envelope's level but is at
+    the strong cores' (darker than the face's band); a misplaced pose still fails there."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    grey = _strapped(image, truth, level=63).astype(np.float32)  # the annulus is 90
+    assert "uneven" in annulus_reason(grey, MODEL, right, RO, RATIO)
+    assert annulus_reason(grey, MODEL, right, RO, RATIO, covered=COVERED_STRONG) is None
+    off = CirclePose(truth.translation + 0.003 * truth.rotation[:, 0], truth.rotation[:, 2])
+    assert "uneven" in annulus_reason(grey, MODEL, off, RO, RATIO, covered=COVERED_STRONG)
 
 
 def test_only_dark_runs_the_winding_outside_shares_are_covered():
