@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -139,10 +140,22 @@ def _bad_requests_during_a_pick(daemon: Daemon) -> None:
         except urllib.error.HTTPError as exc:
             return exc.code, json.loads(exc.read())
 
+    def declared_too_large():
+        # only the head, declaring a 1 MB body: the server answers 413 and closes without reading it (a
+        # client writing the body meanwhile may get a broken pipe instead of the answer)
+        with socket.create_connection(("127.0.0.1", daemon.port), timeout=10) as s:
+            s.sendall(b"POST /api/v1/picks HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer " + TOKEN.encode()
+                      + b"\r\nContent-Type: application/json\r\nContent-Length: 1000000\r\n\r\n")
+            data = b""
+            while chunk := s.recv(65536):
+                data += chunk
+        head, _, body = data.partition(b"\r\n\r\n")
+        return int(head.split()[1]), json.loads(body)
+
     json_type = {"Content-Type": "application/json"}
     cases = [
         (raw("POST", "/api/v1/picks", b'{"reel": "paper", "pile": 1}', json_type), 409),
-        (raw("POST", "/api/v1/picks", b"{" * 1_000_000, json_type), 413),
+        (declared_too_large(), 413),
         (raw("POST", "/api/v1/picks", b'{"reel": "paper", "pile": "one"}', json_type), 422),
         (raw("POST", "/api/v1/picks", b'{"reel": "paper"', json_type), 422),
         (raw("POST", "/api/v1/picks", b'{"reel": "paper", "pile": 1}', {**json_type, "Authorization": "Bearer x"}), 401),
