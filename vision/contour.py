@@ -9,16 +9,16 @@ allows for one of the core's borders (a shelf's lit face is a proper contour of 
 in the image (the framing puts the core's centre in view). Contour points on the image border are
 left out of the fit (a core partly out of frame).
 
-When no round gives a proper contour (or, as the detection asks, when none of the proper ones is
-the core's: :func:`merged_candidates`), the core's dark inside may have merged with a dark occluder
-(a strap, a post) or the background: the unblurred threshold image is opened by a disc well inside
-the smallest hole, which cuts strips narrower than the disc and leaves the hole as it is, and each
-contour left gets a trimmed fit (:func:`trimmed_fit`) that drops the pieces off the ellipse, and
-the fits of its arcs between corners, single or in pairs (:func:`arc_fits`: a wide occluder stays
-merged with the hole, but its edges meet the hole's in corners, and it may leave an arc of the hole
-on either side of it). The opening rounds those corners off, so the single arcs of the unopened
-image's contours are fitted too (a shelf's shadow across the top of the core merges it with the
-background).
+When no round gives a proper contour (or, as the detection asks, when none of the proper ones is the
+core's: :func:`merged_candidates`), the core's dark inside may have merged with a dark occluder (a
+strap, a post) or the background: the unblurred threshold image is opened by a disc well inside the
+smallest hole (:func:`vision.opening.disc_opening`), which cuts strips narrower than the disc and
+leaves the hole as it is, and each contour left gets a trimmed fit (:func:`trimmed_fit`) that drops
+the pieces off the ellipse, and the fits of its arcs between corners, single or in pairs
+(:func:`arc_fits`: a wide occluder stays merged with the hole, but its edges meet the hole's in
+corners, and it may leave an arc of the hole on either side of it). The opening rounds those corners
+off, so the single arcs of the unopened image's contours are fitted too (a shelf's shadow across the
+top of the core merges it with the background).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic, perimeter, sampson_distance
 from vision.fits import fit_direct, goodness
 from vision.gating import border_shape_reason
+from vision.opening import disc_opening
 from vision.recipes import Recipe
 from vision.refine import ellipse_change
 
@@ -181,9 +182,7 @@ def _merged(work: WorkImage, recipe: Recipe, first: tuple | None) -> list[Ellips
     first_binary, unopened = _threshold(work.coarse) if first is None else first
     hole_semi_minor = recipe.min_major_axis_px * recipe.radius_ratio * recipe.min_aspect_ratio / 2.0 * f
     r = max(1, int(OPEN_SHARE * hole_semi_minor))
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    opened, _ = cv2.findContours(cv2.morphologyEx(first_binary, cv2.MORPH_OPEN, disc), cv2.RETR_LIST,
-                                 cv2.CHAIN_APPROX_NONE)
+    opened, _ = cv2.findContours(disc_opening(first_binary, r), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     # the unopened contours (the first round's) keep the sharp corners where an occluder's straight
     # edge meets the core's (an occluder wider than the disc stays merged, and the opening rounds
     # those corners off)
