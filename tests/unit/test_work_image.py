@@ -2,7 +2,10 @@
 
 import numpy as np
 
-from vision.edges import WORK_ROWS, WorkImage
+import cv2
+import pytest
+
+from vision.edges import WORK_ROWS, WorkImage, area_resized
 
 
 def _image(h=1544, w=2064, seed=3):
@@ -32,6 +35,21 @@ def test_small_copy_has_work_rows_and_the_scale_maps_to_it():
     assert np.isclose(work.scale * img.shape[0], WORK_ROWS)
     small_img = _image(400, 600)
     assert WorkImage.of(small_img).small is small_img and WorkImage.of(small_img).coarse is small_img
+
+
+@pytest.mark.parametrize("shape", [(1544, 2064), (1200, 1600), (1003, 1501)])
+def test_small_copy_is_opencvs_area_resize_pixel_for_pixel(shape):
+    h, w = shape
+    rng = np.random.default_rng(h)
+    # noise, smooth shading and hard steps: every rounding case of the area weights
+    shading = cv2.GaussianBlur(rng.random((h, w)).astype(np.float32), (0, 0), 9.0)
+    img = np.clip(255 * (shading - shading.min()) / np.ptp(shading) + rng.normal(0, 3, (h, w)), 0, 255).astype(np.uint8)
+    img[h // 3: h // 2, w // 5: w // 2] = 250
+    work = WorkImage.of(img)
+    size = (round(w * work.scale), WORK_ROWS)
+    assert np.array_equal(work.small, cv2.resize(img, size, interpolation=cv2.INTER_AREA))
+    assert np.array_equal(area_resized(_image(h, w).astype(np.float32), size),
+                          cv2.resize(_image(h, w), size, interpolation=cv2.INTER_AREA))
 
 
 def test_float_copy_is_the_image_as_float32_made_in_the_background_or_on_demand():
