@@ -55,6 +55,13 @@ class BorderEvidence:
             return None
         return "outer" if self.inner_partner > self.outer_partner else "inner"
 
+    def leans_to(self, border: str) -> bool:
+        """Whether the edges, too weak to decide, lean towards ``border`` (``outer`` or ``inner``): its
+        partner's edge at least as strong as the other's."""
+        mine, other = ((self.inner_partner, self.outer_partner) if border == "outer" else
+                       (self.outer_partner, self.inner_partner))
+        return mine >= other
+
 
 def partner_ellipse(pose: CirclePose, radius: float, ratio: float, camera: CameraModel) -> Ellipse | None:
     """Image (distorted px) of the circle concentric with ``pose``, in its plane, of ``ratio * radius``."""

@@ -6,8 +6,9 @@ Hough's pairs give no candidate for faint borders (the envelope's) or all theirs
 centre vote for borders shaped by the axis hint does (:mod:`vision.hint_hough`: borders shown on
 half their perimeter), and the pose from such a candidate must be confirmed by the tube's far end
 (or pinned by its rim). Every candidate of a method is refined at full resolution (undistorted
-sub-pixel edge points), its border (outer or inner) identified by its concentric partner, the other
-border refined too, the circle pose solved (closed form, then fitted to both borders at once; a
+sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
+borders the tube's far rim must not tell the other one, and tells it where the partners' edges are too
+weak to, the pose then confirmed by the far rim's steps), the other border refined too, the circle pose solved (closed form, then fitted to both borders at once; a
 faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius
 free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the face's
 step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
@@ -58,7 +59,7 @@ from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
-from vision.far_end import far_end_reason, far_rim_points
+from vision.far_end import RIM_MAX_RMS_PX, border_by_far_rim, far_end_reason, far_rim_miss_px, far_rim_points
 from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
                            seen_support, select_one, shape_reason, spread_reason)
 from vision.hint_hough import hinted_candidates
@@ -85,6 +86,9 @@ AMBIGUOUS = "two pose solutions"  # reasons starting so: the view itself cannot 
 OTHER_CORE_M = 0.015     # a core seen this far from the accepted one is another core: doubt
 FAR_RIM_MISS_PX = 10.0   # RMS: a pose puts the far rim another accepted candidate of its core found within this
                          # (accurate poses <= 5.8 px over the 11 benchmark sets, one 2.3 deg off 16.1 px)
+FAR_TOLD_MISS_PX = RIM_MAX_RMS_PX  # RMS: a pose whose border the far rim told puts the rim's steps within the far
+                                   # rim search's own hold (accurate tag poses: 99 % <= 1.22 px, at most 1.61 px,
+                                   # of 1212 over 13 sets; ellipses between the borders 2.3 deg off: 3.0, 3.2 px)
 PARTNER_SUPPORT = 0.3   # the other border counts when this share of it refines
 OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (faint and strong)
 FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of the core's (the inner
@@ -193,6 +197,14 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     a window as wide as the annulus from outside in (:func:`vision.refine.refine` with
     ``outermost``), which settles on the outer border; not a ``grown`` one, which lies on the
     outermost steps already (:func:`_grown`).
+
+    The border is told by its concentric partner's edge (:meth:`vision.border.BorderEvidence.decide`);
+    for strong borders also by the tube's far rim (:func:`vision.far_end.border_by_far_rim`: the two
+    readings of the ellipse put it apart by the tube's fixed length, some 12-22 px for a tag core). One
+    the two tell differently is refused (an ellipse between the borders, its edges misled); where the
+    edges are too weak to tell (an annulus as dark as the lit tube wall inside it) and lean its way, the
+    far rim tells it, and the pose is then weaker evidence: it must put the far rim's steps within
+    :data:`FAR_TOLD_MISS_PX` RMS (:func:`_far_told_reason`).
 
     A strong border (paper, tags) must be brighter outside than inside, as both of a core's are (the
     dark hole inside the annulus, the annulus inside the brighter winding): the wound face's own
@@ -312,6 +324,12 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         return None, why, None
     evidence = border_evidence(image_f, camera, ref, pose, outer_r, ratio)
     border = None if evidence is None else evidence.decide()
+    by_far = (None if evidence is None or recipe.both_borders else  # (a faint core's one-border axis is wall-biased)
+              border_by_far_rim(image_f, camera, pose, ratio * outer_r, recipe.thickness, ratio))
+    if border is not None and by_far is not None and by_far != border:
+        return None, f"the partners' edges tell the {border} border, the tube's far rim the {by_far} one", None
+    far_told = border is None and by_far is not None and evidence.leans_to(by_far)  # edges too weak to tell
+    border = by_far if far_told else border
     if border is None:
         ev = "" if evidence is None else (f" (inner partner {evidence.inner_partner:.2f}, "
                                           f"outer partner {evidence.outer_partner:.2f})")
@@ -386,6 +404,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                              UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
+    elif far_told:  # a strong border only the far rim told, weaker evidence: the pose must put it on its steps
+        why = _far_told_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
     if why:
         return None, why, faint_fit
     why = spread_reason(spread, recipe)
@@ -394,6 +414,21 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread, rim), "",
             faint_fit)
+
+
+def _far_told_reason(image_f: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
+                     thickness: float) -> str | None:
+    """Why a pose whose border only the tube's far rim told (:func:`vision.far_end.border_by_far_rim`) is
+    not confirmed by it, or None: its far rim must show and lie within :data:`FAR_TOLD_MISS_PX` RMS of the
+    rim's step points (:func:`vision.far_end.far_rim_miss_px`). An ellipse between the two borders, which
+    neither partner's edge shows, passes the far rim's border test by its scale but tilts the axis."""
+    miss = far_rim_miss_px(image_f, camera, pose, inner_radius, thickness)
+    if miss is None:
+        return "too little of the tube's far end shows to confirm the border it told"
+    if miss > FAR_TOLD_MISS_PX:
+        return (f"the pose puts the tube's far rim {miss:.1f} px RMS off its steps (limit {FAR_TOLD_MISS_PX:.1f} px "
+                f"where the far rim told the border)")
+    return None
 
 
 def _usable(ref: Refined | None, recipe: Recipe, shape: tuple[int, int]) -> Refined | None:

@@ -8,7 +8,9 @@ about ``thickness * tan(1 deg)`` (some 9 px at 0.6 m for a 100 mm reel), while t
 barely change. Along the visible part of the predicted far rim (seen through the front hole, on
 the wall's side that faces the camera) the image must step from the dark far end up to the lit
 wall close to the curve. Where the far end shows clearly, its rim's step points are found too
-(:func:`far_rim_points`), for the pose fit to take the axis from them.
+(:func:`far_rim_points`), for the pose fit to take the axis from them. The tube's fixed length also
+tells which core border a found ellipse is (:func:`border_by_far_rim`): read as the inner border, the
+ellipse puts the face nearer, but not the far rim by as much.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import cv2
 import numpy as np
 
 from calibration.camera_info import CameraModel
-from vision.circle_pose import CirclePose, plane_basis
+from vision.circle_pose import CirclePose, circle_distances, plane_basis
 from vision.ellipse import unit_circle
 from vision.fits import median, percentile
 from vision.refine import normal_profiles, subpixel_offsets, windows_inside
@@ -109,6 +111,37 @@ def tilted_normals(normal: np.ndarray, angles: np.ndarray, azimuths: np.ndarray)
 def tilted(pose: CirclePose, angle: float, azimuth: float) -> CirclePose:
     """``pose`` with its normal tilted by ``angle`` (rad) towards ``azimuth`` (rad, in the plane)."""
     return CirclePose(pose.center, tilted_normals(pose.normal, np.array([angle]), np.array([azimuth]))[0])
+
+
+BORDER_SHARE = 0.5     # a border's pose puts the far rim on its step on at least this share of it ...
+BORDER_ABSENT = 0.25   # ... and the other border's on at most this share of that (of 1126 tag candidates on a
+                       # border, 13 sets: the true reading's 5th percentile 0.42, the other's 95th 0.2; 1020
+                       # told right, none wrong)
+
+
+def border_by_far_rim(image: np.ndarray, camera: CameraModel, pose_as_outer: CirclePose, inner_radius: float,
+                      thickness: float, ratio: float) -> str | None:
+    """Which core border (``outer`` or ``inner``) a found ellipse is, by where the tube's far rim lies;
+    None when the far rim does not tell.
+
+    ``pose_as_outer`` is the ellipse's circle pose with the OUTER radius; as the inner border the same
+    ellipse puts the face ``ratio`` as far (the image of a circle scaled about the camera centre is the
+    same). The far rim, the inner circle a reel ``thickness`` down the axis, is not scaled with it: the
+    tube's length is fixed. So for a short tube the two readings put the far rim apart by about
+    ``1 - ratio`` of its image radius (some 12 to 22 px for a tag core), and the image shows it on one of
+    them: that reading must put it on its step (:func:`near_shares`) on at least :data:`BORDER_SHARE` of
+    its visible rim, the other on at most :data:`BORDER_ABSENT` of that share. Down a long tube (a paper
+    core's) the rim's centre moves with the face's depth too, and its visible arc only a few px: both
+    readings put it on the step, and it does not tell.
+    """
+    as_inner = CirclePose(pose_as_outer.center * ratio, pose_as_outer.normal)
+    shares = near_shares(image, camera, [pose_as_outer, as_inner], inner_radius, thickness)
+    if any(s is None for s in shares):
+        return None
+    hi, lo = max(shares), min(shares)
+    if hi < BORDER_SHARE or lo > BORDER_ABSENT * hi:
+        return None
+    return "outer" if shares[0] > shares[1] else "inner"
 
 
 TILTS_DEG = (2.0, 3.0, 4.0, 5.0)  # an axis within 1 deg of the pose is not told from it
@@ -215,3 +248,19 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         return None
     keep = near & held
     return rim[keep] + step[keep, None] * out[keep]
+
+
+def far_rim_miss_px(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
+                    thickness: float) -> float | None:
+    """How far, RMS px, the far rim's step points (:func:`far_rim_points`, searched from ``pose``) lie from
+    where ``pose`` puts the far rim; None when the far end does not show clearly.
+
+    The search tilts the axis until the rim lies on the steps; the points are the image's own, so this
+    measures the pose's own axis through the tube's length (a tag core's 30 mm: some 2 px per degree at
+    0.8 m) and its scale (a tag core's border ratio, 4.8 %, moves the rim 12-22 px).
+    """
+    far = far_rim_points(image, camera, pose, inner_radius, thickness)
+    if far is None:
+        return None
+    d = circle_distances(camera.undistort_pixels(far), camera.K, pose, inner_radius, thickness)
+    return float(np.sqrt(np.mean(d * d)))

@@ -4,22 +4,23 @@ import cv2
 import numpy as np
 
 from vision.circle_pose import CirclePose, ring_points
-from vision.far_end import far_end_reason, far_rim_points, near_shares, tilted
+from vision.far_end import border_by_far_rim, far_end_reason, far_rim_points, near_shares, tilted
 
 from test_vision_methods import MODEL, _view
 
 RI, T = 0.0385, 0.1
 
 
-def _tube_view(truth, rng):
-    """A core face with its hole: the lit tube wall inside, dark beyond the tube's far end."""
+def _tube_view(truth, rng, ri=RI, thickness=T):
+    """A core face with its hole (radius ``ri``): the lit tube wall inside, dark beyond the tube's far end
+    (``thickness`` deep)."""
     pose = CirclePose(truth.translation, truth.rotation[:, 2])
     img = np.full((MODEL.height, MODEL.width), 100, np.uint8)
     front = np.zeros_like(img)
     far = np.zeros_like(img)
-    cv2.fillPoly(front, [np.round(MODEL.project(ring_points(pose, np.array([RI]), 360))).astype(np.int32)], 255)
-    far_pose = CirclePose(pose.center + T * pose.normal, pose.normal)
-    cv2.fillPoly(far, [np.round(MODEL.project(ring_points(far_pose, np.array([RI]), 360))).astype(np.int32)], 255)
+    cv2.fillPoly(front, [np.round(MODEL.project(ring_points(pose, np.array([ri]), 360))).astype(np.int32)], 255)
+    far_pose = CirclePose(pose.center + thickness * pose.normal, pose.normal)
+    cv2.fillPoly(far, [np.round(MODEL.project(ring_points(far_pose, np.array([ri]), 360))).astype(np.int32)], 255)
     img[front > 0] = 60                    # the lit wall seen through the hole
     img[(front > 0) & (far > 0)] = 5       # beyond the far end
     img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)
@@ -74,3 +75,25 @@ def test_no_far_rim_where_the_far_end_does_not_show():
     rng = np.random.default_rng(10)
     flat = np.full_like(img, 60.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)  # lit wall, no far end
     assert far_rim_points(flat, MODEL, pose, RI, T) is None
+
+
+def test_the_far_rim_tells_which_border_an_ellipse_is():
+    """The same ellipse read as the outer border or as the inner one (the face ``ratio`` as far): the tube's
+    fixed length puts the two readings' far rims some 12-15 px apart (a tag core at 0.8 m), and only the
+    right one puts it on the image's step."""
+    ratio, ri, t = 0.158 / 0.166, 0.079, 0.03
+    for tilt, seed in ((10.0, 8), (30.0, 9)):
+        pose, img = _tube_view(_view(0.8, tilt, 0.5), np.random.default_rng(seed), ri, t)
+        # the tube's front circle found: read as the outer border its pose is 1 / ratio as far
+        assert border_by_far_rim(img, MODEL, CirclePose(pose.center / ratio, pose.normal), ri, t, ratio) == "inner"
+        # the outer border of a core whose inner border is the tube's front circle: the pose itself
+        assert border_by_far_rim(img, MODEL, pose, ri, t, ratio) == "outer"
+    blank = np.full_like(img, 100.0)  # no far end in view: it does not tell
+    assert border_by_far_rim(blank, MODEL, pose, ri, t, ratio) is None
+
+
+def test_the_far_rim_does_not_tell_the_borders_of_a_long_tube_apart():
+    """A paper core's tube (100 mm, inner radius 38.5 mm) puts the two readings' far rims a few px apart
+    at 0.6 m: both on the step, so the far rim does not tell (it leaves the border to the edges)."""
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(10))
+    assert border_by_far_rim(img, MODEL, pose, RI, T, 0.077 / 0.085) is None
