@@ -8,12 +8,12 @@ half their perimeter), and the pose from such a candidate must be confirmed by t
 (or pinned by its rim). Every candidate of a method is refined at full resolution (undistorted
 sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
 borders the tube's far rim must not tell the other one, and tells it where the partners' edges are too
-weak to, the pose then confirmed by the far rim's steps), the other border refined too, the circle pose solved (closed form, then fitted to both borders at once; a
-faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius
-free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the face's
-step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
-clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
-axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
+weak to, the pose then confirmed by the far rim's steps), the other border refined too, the circle
+pose solved (closed form, then fitted to both borders at once; a faint outer border, as the envelope's,
+refined by :mod:`vision.faint` and fitted with its radius free, the inner one only where it is clear of
+the lit tube wall, beside the dim wall at the face's step onto the wall's ramp (:mod:`vision.wall_ramp`),
+or, where the tube's far end shows clearly, with the far rim's points instead of the outer border's, the
+tube's length pinning the axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
 image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
 borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
 annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
@@ -201,10 +201,11 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     The border is told by its concentric partner's edge (:meth:`vision.border.BorderEvidence.decide`);
     for strong borders also by the tube's far rim (:func:`vision.far_end.border_by_far_rim`: the two
     readings of the ellipse put it apart by the tube's fixed length, some 12-22 px for a tag core). One
-    the two tell differently is refused (an ellipse between the borders, its edges misled); where the
-    edges are too weak to tell (an annulus as dark as the lit tube wall inside it) and lean its way, the
-    far rim tells it, and the pose is then weaker evidence: it must put the far rim's steps within
-    :data:`FAR_TOLD_MISS_PX` RMS (:func:`_far_told_reason`).
+    the two tell differently is refused before it counts as a core in view (an ellipse between the
+    borders, its edges misled, is no other core); where the edges are too weak to tell (an annulus as
+    dark as the lit tube wall inside it) and lean its way, the far rim tells it, and the pose is then
+    weaker evidence: it must put the far rim's steps within :data:`FAR_TOLD_MISS_PX` RMS
+    (:func:`_far_told_reason`).
 
     A strong border (paper, tags) must be brighter outside than inside, as both of a core's are (the
     dark hole inside the annulus, the annulus inside the brighter winding): the wound face's own
@@ -324,12 +325,11 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         return None, why, None
     evidence = border_evidence(image_f, camera, ref, pose, outer_r, ratio)
     border = None if evidence is None else evidence.decide()
-    by_far = (None if evidence is None or recipe.both_borders else  # (a faint core's one-border axis is wall-biased)
-              border_by_far_rim(image_f, camera, pose, ratio * outer_r, recipe.thickness, ratio))
-    if border is not None and by_far is not None and by_far != border:
-        return None, f"the partners' edges tell the {border} border, the tube's far rim the {by_far} one", None
-    far_told = border is None and by_far is not None and evidence.leans_to(by_far)  # edges too weak to tell
-    border = by_far if far_told else border
+    as_outer, far_told = pose, False  # the far rim tells strong borders (a faint core's one-border axis is wall-biased)
+    if border is None and evidence is not None and not recipe.both_borders:  # the edges too weak to tell
+        by_far = border_by_far_rim(image_f, camera, as_outer, ratio * outer_r, recipe.thickness, ratio)
+        far_told = by_far is not None and evidence.leans_to(by_far)
+        border = by_far if far_told else None
     if border is None:
         ev = "" if evidence is None else (f" (inner partner {evidence.inner_partner:.2f}, "
                                           f"outer partner {evidence.outer_partner:.2f})")
@@ -383,6 +383,10 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
     if why:
         return None, why, faint_fit
+    if not (far_told or recipe.both_borders):  # the border the edges told: the far rim must not tell the other
+        by_far = border_by_far_rim(image_f, camera, as_outer, ratio * outer_r, recipe.thickness, ratio)
+        if by_far not in (None, border):
+            return None, f"the partners' edges tell the {border} border, the tube's far rim the {by_far} one", None
     if seen is not None:
         seen.append(pose.center)
     if strong_fit is not None:
