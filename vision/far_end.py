@@ -64,37 +64,60 @@ def _rim_normals(camera: CameraModel, poses: list[CirclePose], inner_radius: flo
     return rim_px, out, vis, inside.reshape(vis.shape)
 
 
-def far_rim_offsets(image: np.ndarray, camera: CameraModel, poses: list[CirclePose], inner_radius: float,
-                    thickness: float) -> list[tuple[np.ndarray, np.ndarray] | None]:
-    """Per pose of ``poses``: the offsets (px, > 0 towards the wall) of the strongest dark-to-lit step
-    from its predicted far rim along the rim's visible part, and those steps' strength (grey levels per
-    px); None when too little of that far rim shows. All poses are sampled in one pass."""
-    rim_px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, HALF_WIDTH_PX, image.shape)
+def _sampled_normals(camera: CameraModel, poses: list[CirclePose], inner_radius: float, thickness: float,
+                     shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pose: its far rim's points and their directions towards the wall (:func:`_rim_normals`) and
+    which of them are sampled (P, :data:`POINTS`) bool: those that show with their whole window of
+    :data:`HALF_WIDTH_PX` inside an image of ``shape``, of the poses whose far rim shows on at least
+    :data:`MIN_VISIBLE` of them (none of the others')."""
+    rim_px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, HALF_WIDTH_PX, shape)
     shows = vis.sum(axis=1) >= MIN_VISIBLE
     vis &= inside
     vis &= (shows & (vis.sum(axis=1) >= MIN_VISIBLE))[:, None]
-    result: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(poses)
-    if not vis.any():
-        return result
-    owner = np.nonzero(vis)[0]
-    _, _, offsets, d = normal_profiles(image, rim_px[vis], out[vis], HALF_WIDTH_PX, BLUR_PX)
-    k = np.argmax(d, axis=1)
-    step, strength = offsets[k], d[np.arange(len(d)), k]
-    for i in np.unique(owner):
-        sel = owner == i
-        result[i] = (step[sel], strength[sel])
-    return result
+    return rim_px, out, vis
 
 
 NEAR_PX = 6.0
 
 
+def _near_counts(image: np.ndarray, rim_px: np.ndarray, out: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """Per pose: how many of its normals ``sel`` (P, :data:`POINTS`) bool (of the points ``rim_px`` and
+    directions ``out``, (P, :data:`POINTS`, 2) each) have their strongest dark-to-lit step within
+    :data:`NEAR_PX` of the rim, (P,) int. Each normal's profile is its own (the image sampled along it
+    alone, blurred along it alone): the same whichever others are sampled with it."""
+    if not sel.any():
+        return np.zeros(len(sel), dtype=np.int64)
+    _, _, offsets, d = normal_profiles(image, rim_px[sel], out[sel], HALF_WIDTH_PX, BLUR_PX)
+    near = np.abs(offsets[np.argmax(d, axis=1)]) <= NEAR_PX
+    return np.bincount(np.nonzero(sel)[0][near], minlength=len(sel))
+
+
+SWEEP_PARTS = 6  # with a floor, a far rim's normals are sampled in stages, by their index modulo this ...
+SWEEP_STAGES = tuple(np.isin(np.arange(POINTS) % SWEEP_PARTS, part) for part in ((0, 2, 4), (1,), (3, 5)))
+# ... half of them, then a sixth, then the rest: the far-end check's tilted axes put 0.1 to 0.3 of their far
+# rim on its step (seed 2026's views), so most are dropped after the first half and the rest after the second
+
+
 def near_shares(image: np.ndarray, camera: CameraModel, poses: list[CirclePose], inner_radius: float,
-                thickness: float) -> list[float | None]:
+                thickness: float, floor: float | None = None) -> list[float | None]:
     """Per pose: the share of its visible far rim's normals whose strongest dark-to-lit step lies
-    within :data:`NEAR_PX` of where the pose puts the rim; None when too little of it shows."""
-    return [None if r is None else float(np.mean(np.abs(r[0]) <= NEAR_PX))
-            for r in far_rim_offsets(image, camera, poses, inner_radius, thickness)]
+    within :data:`NEAR_PX` of where the pose puts the rim; None when too little of it shows and, with
+    a ``floor``, when the share is below it. All poses are sampled at once.
+
+    With a ``floor`` the normals are sampled in stages (:data:`SWEEP_STAGES`), and a pose is dropped
+    once its share could not reach the floor even if every normal of it not yet sampled had its step
+    near: the shares at or above the floor are those sampled in full, to the last bit.
+    """
+    rim_px, out, vis = _sampled_normals(camera, poses, inner_radius, thickness, image.shape)
+    total = vis.sum(axis=1)
+    near, left, live = np.zeros(len(poses), dtype=np.int64), total.copy(), total > 0
+    for stage in (np.ones(POINTS, dtype=bool),) if floor is None else SWEEP_STAGES:
+        sel = vis & stage & live[:, None]
+        near += _near_counts(image, rim_px, out, sel)
+        left -= sel.sum(axis=1)
+        if floor is not None:
+            live &= (near + left) / np.maximum(total, 1) >= floor  # sampled or not, the most it can be
+    return [n / t if ok else None for n, t, ok in zip(near.tolist(), total.tolist(), live.tolist())]
 
 
 def tilted_normals(normal: np.ndarray, angles: np.ndarray, azimuths: np.ndarray) -> np.ndarray:
@@ -132,7 +155,9 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     tilts = np.repeat(TILTS_DEG, AZIMUTHS)
     normals = tilted_normals(pose.normal, np.deg2rad(tilts), np.tile(np.arange(AZIMUTHS) * (2 * np.pi / AZIMUTHS),
                                                                       len(TILTS_DEG)))
-    shares = near_shares(image, camera, [CirclePose(pose.center, m) for m in normals], inner_radius, thickness)
+    # a tilted axis below BETTER_SHARE cannot contradict the pose: its share need not be known
+    shares = near_shares(image, camera, [CirclePose(pose.center, m) for m in normals], inner_radius, thickness,
+                         BETTER_SHARE)
     best, best_tilt = base, 0.0
     for tilt, s in zip(tilts, shares):
         if s is not None and s > best:

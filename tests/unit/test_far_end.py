@@ -74,3 +74,15 @@ def test_no_far_rim_where_the_far_end_does_not_show():
     rng = np.random.default_rng(10)
     flat = np.full_like(img, 60.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)  # lit wall, no far end
     assert far_rim_points(flat, MODEL, pose, RI, T) is None
+
+
+def test_shares_with_a_floor_are_the_plain_shares_at_or_above_it():
+    """Sampled in stages with a floor, the shares at or above it are the plain ones to the last bit, and
+    the others None: what the far-end check's tilted sweep takes from them is unchanged."""
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(6))
+    off = tilted(pose, np.deg2rad(3.0), 1.0)
+    poses = [pose, off] + [tilted(off, np.deg2rad(t), a) for t in (2.0, 3.0, 4.0) for a in np.arange(16) * np.pi / 8]
+    plain = near_shares(img, MODEL, poses, RI, T)
+    floored = near_shares(img, MODEL, poses, RI, T, 0.6)
+    assert any(s >= 0.6 for s in plain) and any(s < 0.6 for s in plain)  # both kinds in the test
+    assert floored == [s if s >= 0.6 else None for s in plain]
