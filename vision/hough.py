@@ -35,8 +35,8 @@ COARSE_SHARE = 4           # the coarse vote uses one voter in this many ...
 FINE_PAIRS = 40            # ... and at least this many of its best pairs (or 5 %) are voted again by all
 MAX_ELLIPSES = 2
 BLOCK = 32768              # pairs, or pair-voter votes, computed at once (cache-sized temporaries)
-STRIP_MARGIN_PX = 1e-6     # the voters measured for a pair reach this beyond its semi-major axis along u (far
-                           # above the rounding of a voter's distance from the centre, px)
+STRIP_MARGIN_PX = 1e-6     # the voters measured for a pair reach this beyond its semi-major axis along u and v
+                           # (far above the rounding of a voter's distance from the centre, px)
 
 
 def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -121,9 +121,10 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
     at ``vdens`` points per px of edge.
 
     A voter farther than ``a`` from a pair's centre casts no vote for it, so only the voters within
-    ``a`` of the centre along u (one run of the voters sorted by u, :data:`STRIP_MARGIN_PX` wider)
-    are measured, pair by pair, in blocks of about :data:`BLOCK` pair-voter entries; each pair's
-    vote is its own (a count of its voters: the order they are measured in does not matter).
+    ``a`` of the centre along u (one run of the voters sorted by u) and then along v (both
+    :data:`STRIP_MARGIN_PX` wider) are measured, pair by pair, in blocks of about :data:`BLOCK`
+    pair-voter entries of the run; each pair's vote is its own (a count of its voters: the order
+    they are measured in does not matter).
     """
     order = np.argsort(voters[:, 0], kind="stable")
     vu, vv = voters[order, 0], voters[order, 1]
@@ -140,13 +141,19 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
         total = int(k.sum())
         if total == 0:
             continue
+        pair = np.repeat(np.arange(p1 - p0), k)  # each entry's pair, in the block
+        j = first[p0:p1][pair] + np.arange(total) - (np.cumsum(k) - k)[pair]
+        qy = vv[j]
+        qy -= centre[p0:p1, 1][pair]
+        # of the strip, only the voters within a of the centre along v too (the others are farther than a)
+        near = np.flatnonzero(np.abs(qy) <= (a[p0:p1] + STRIP_MARGIN_PX)[pair])
+        pair, qy = pair[near], qy[near]
+
         def per_entry(v: np.ndarray) -> np.ndarray:
-            return np.repeat(v[p0:p1], k)
+            return v[p0:p1][pair]
         # temporaries reused in place where a value is done with (the same arithmetic, less memory traffic)
-        j = per_entry(first) + np.arange(total) - np.repeat(np.cumsum(k) - k, k)
-        qx, qy = vu[j], vv[j]
+        qx = vu[j[near]]
         qx -= per_entry(centre[:, 0])
-        qy -= per_entry(centre[:, 1])
         ce, se = per_entry(c), per_entry(sn)
         x = ce * qx
         x += se * qy
@@ -168,7 +175,7 @@ def _vote(centre: np.ndarray, a: np.ndarray, th: np.ndarray, voters: np.ndarray,
         idx /= BIN_PX
         np.floor(idx, out=idx)  # the bin, integer-valued
         valid &= (idx >= 0) & (idx < nb - 1)
-        pair = np.repeat(np.arange(p1 - p0), k)[valid]
+        pair = pair[valid]
         acc[p0 * nb:p1 * nb] = np.bincount(pair * nb + idx[valid].astype(np.int64), minlength=(p1 - p0) * nb)
     acc = acc.reshape(len(a), nb).astype(float)
     acc = acc[:, :-1] + acc[:, 1:]  # two-bin window: a peak split between bins
