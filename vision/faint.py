@@ -25,7 +25,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.ellipse import Ellipse
-from vision.fits import robust_fit
+from vision.fits import median, robust_fit
 from vision.refine import (NOISE_SIGMAS, NORMALS, STEP_PX, Refined, edge_profiles, ellipse_change, noise_level,
                            refined_from_points, subpixel_offsets)
 
@@ -58,7 +58,7 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float, polarit
         return np.zeros((0, 2)), 0.0
     if polarity is None:
         strongest = deriv[np.arange(len(deriv)), np.argmax(np.abs(deriv), axis=1)]
-        polarity = 1.0 if np.median(strongest) >= 0 else -1.0
+        polarity = 1.0 if median(strongest) >= 0 else -1.0
     d = deriv * polarity
     k = np.argmax(d, axis=1)
     rows = np.arange(len(d))
@@ -68,10 +68,10 @@ def dominant_steps(image: np.ndarray, curve: Ellipse, half_width: float, polarit
     if not good.any():
         return np.zeros((0, 2)), 0.0
     change = d.sum(axis=1) * STEP_PX
-    good &= (change > STEP_SHARE * max(float(np.median(change[good])), 0.0)) & (peak > PEAK_SHARE * np.median(peak))
+    good &= (change > STEP_SHARE * max(median(change[good]), 0.0)) & (peak > PEAK_SHARE * median(peak))
     rows, k = rows[good], k[good]
     s = subpixel_offsets(d, rows, k, offsets)
-    contrast = polarity * float(np.median(peak[good])) if good.any() else 0.0
+    contrast = polarity * median(peak[good]) if good.any() else 0.0
     return base[rows] + normal[rows] * s[:, None], contrast
 
 

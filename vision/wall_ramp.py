@@ -22,6 +22,7 @@ from calibration.camera_info import CameraModel
 from vision.border import WALL_SLOPE_MAX, wall_slope
 from vision.circle_pose import CirclePose, on_plane
 from vision.ellipse import Ellipse
+from vision.fits import median
 from vision.refine import NORMALS, Refined, STEP_PX, windows_inside
 
 OFFSETS = np.arange(-8.0, 6.0 + 1e-9, STEP_PX)  # px along the outward normal: the ramp inside, the face outside
@@ -116,8 +117,8 @@ def face_edge_beside_wall(image: np.ndarray, camera: CameraModel, border: Ellips
     sample = np.flatnonzero(clear)[np.linspace(0, n_clear - 1, min(BLUR_NORMALS, n_clear)).round().astype(int)]
     prof = _profiles(image, base[sample], normal[sample])
     coef, res = _fit(prof, DESIGN[:, 0], PINV[:, 0])  # (K, blurs, steps): the shortest ramp, a step
-    blur = int(np.median(np.argmin(res.min(axis=2), axis=1)))
-    rise = float(np.median(prof[:, -4:].mean(axis=1) - prof[:, :4].mean(axis=1)))
+    blur = int(median(np.argmin(res.min(axis=2), axis=1)))
+    rise = median(prof[:, -4:].mean(axis=1) - prof[:, :4].mean(axis=1))
     prof = _profiles(image, base[beside], normal[beside])
     coef, res = _fit(prof, DESIGN[blur], PINV[blur])  # (K, ramps, steps)
     res[(coef[..., 2] < 0) | (coef[..., 1] < coef[..., 2])] = np.inf
@@ -154,4 +155,4 @@ def inner_points_clear_of_wall(image: np.ndarray, camera: CameraModel, inner: Re
 def _median_radius_px(points_ideal: np.ndarray, camera: CameraModel, pose: CirclePose) -> float:
     """Median radius (px at the face's distance) of ``points_ideal`` (N, 2) on the plane of ``pose``."""
     r = np.linalg.norm(on_plane(points_ideal, camera.K, pose) - pose.center, axis=1)
-    return float(np.median(r)) * camera.K[0, 0] / pose.center[2]
+    return median(r) * camera.K[0, 0] / pose.center[2]
