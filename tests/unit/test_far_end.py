@@ -97,3 +97,15 @@ def test_the_far_rim_does_not_tell_the_borders_of_a_long_tube_apart():
     at 0.6 m: both on the step, so the far rim does not tell (it leaves the border to the edges)."""
     pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(10))
     assert border_by_far_rim(img, MODEL, pose, RI, T, 0.077 / 0.085) is None
+
+
+def test_shares_with_a_floor_are_the_plain_shares_at_or_above_it():
+    """Sampled in stages with a floor, the shares at or above it are the plain ones to the last bit, and
+    the others None: what the far-end check's tilted sweep takes from them is unchanged."""
+    pose, img = _tube_view(_view(0.6, 20.0, 0.5), np.random.default_rng(6))
+    off = tilted(pose, np.deg2rad(3.0), 1.0)
+    poses = [pose, off] + [tilted(off, np.deg2rad(t), a) for t in (2.0, 3.0, 4.0) for a in np.arange(16) * np.pi / 8]
+    plain = near_shares(img, MODEL, poses, RI, T)
+    floored = near_shares(img, MODEL, poses, RI, T, 0.6)
+    assert any(s >= 0.6 for s in plain) and any(s < 0.6 for s in plain)  # both kinds in the test
+    assert floored == [s if s >= 0.6 else None for s in plain]
