@@ -271,7 +271,8 @@ class ConcentricFit:
 
 
 def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start: CirclePose,
-                   free: int | None = None, depths: list[float] | None = None) -> ConcentricFit | None:
+                   free: int | None = None, depths: list[float] | None = None,
+                   fit_normal: bool = True) -> ConcentricFit | None:
     """Refine ``start`` on the edge points of one or more concentric coplanar circles.
 
     Parameters
@@ -288,6 +289,9 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     depths : list of float or None
         Each border's circle's distance along the normal from the centre's plane, m (None: all 0):
         a circle further down the same axis (the tube's far rim) pins the normal by its lever arm.
+    fit_normal : bool
+        False: the normal stays the start's and only the centre (and a free radius) is fitted, for
+        borders whose size is sound but whose shape would tilt the axis; the spread's axis is then 0.
 
     Minimises the first-order geometric distances of all points to the circles' images over the
     centre (3) and the normal (2, a small rotation of the start's), with a soft-L1 loss so stray
@@ -329,16 +333,26 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
                  for t, at in planes]
         return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
-    sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][:npar]), SOFT_L1_SCALE_PX)
+    first = 0 if fit_normal else 2  # the first parameter fitted: the normal's two, or the centre's
+
+    def fitted_residuals(q):
+        r, J = residuals(np.concatenate([np.zeros(first), q]))
+        return r, J[:, first:]
+
+    sol = _robust_gauss_newton(fitted_residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][first:npar]),
+                               SOFT_L1_SCALE_PX)
     if sol is None:
         return None
-    x, r, J = sol
+    q, r, J_fitted = sol
+    x = np.concatenate([np.zeros(first), q])
     c, n, radii, _ = unpack(x)
     if c[2] <= 0 or min(radii) <= 0:
         return None
     m = len(r)
     try:
-        cov = lapack.inv(J.T @ J)[:5, :5] * float((r ** 2).sum()) / max(m - npar, 1)
+        cov = np.zeros((npar, npar))
+        cov[first:, first:] = lapack.inv(J_fitted.T @ J_fitted) * float((r ** 2).sum()) / max(m - npar + first, 1)
+        cov = cov[:5, :5]
     except np.linalg.LinAlgError:
         return None
     ray = c / np.linalg.norm(c)

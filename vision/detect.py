@@ -9,9 +9,11 @@ half their perimeter), and the pose from such a candidate must be confirmed by t
 sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
 borders the tube's far rim must not tell the other one, and tells it where the partners' edges are too
 weak to, the pose then confirmed by the far rim's steps), the other border refined too, the circle
-pose solved (closed form, then fitted to both borders at once; a faint outer border, as the envelope's,
-refined by :mod:`vision.faint` and fitted with its radius free, the inner one only where it is clear of
-the lit tube wall, beside the dim wall at the face's step onto the wall's ramp (:mod:`vision.wall_ramp`),
+pose solved (closed form, then fitted to both borders at once, for strong borders both refined the
+axis then by the outer border's shape alone, the inner one's tilted by the tube's inside; a faint
+outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the
+inner one only where it is clear of the lit tube wall, beside the dim wall at the face's step onto
+the wall's ramp (:mod:`vision.wall_ramp`),
 or, where the tube's far end shows clearly, with the far rim's points instead of the outer border's, the
 tube's length pinning the axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
 image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
@@ -53,8 +55,8 @@ from cell.errors import InputError
 from motion.pose import frame_with_z
 from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, COVERED, COVERED_STRONG, annulus_reason,
                            border_evidence, hole_reason, partner_ellipse, winding_reason)
-from vision.circle_pose import (CirclePose, ConcentricFit, choose_by_hint, circle_distances, circle_poses,
-                                fit_concentric, mean_pose, on_plane, pose_spread, separation)
+from vision.circle_pose import (CirclePose, ConcentricFit, PoseSpread, choose_by_hint, circle_distances,
+                                circle_poses, fit_concentric, mean_pose, on_plane, pose_spread, separation)
 from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
@@ -379,6 +381,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
             own_outer = None if own_bisector else own_outer
         strong_fit = (borders, fit)
         pose, spread = fit.pose, fit.spread
+        if ref_o is not None and ref_i is not None and own_outer is not None:
+            pose, spread = _on_outer_axis(borders, fit, own_outer.normal, camera.K)
     outer_eq = main.image if main_border == "outer" else main.image.axes_scaled(1.0 / ratio)
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
     if why:
@@ -418,6 +422,28 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread, rim), "",
             faint_fit)
+
+
+def _on_outer_axis(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, outer_axis: np.ndarray,
+                   K: np.ndarray) -> tuple[CirclePose, PoseSpread]:
+    """The pose of strong borders (paper, tags) both refined: on the outer border's own axis, the centre
+    both borders' known radii give; and its spread, each part the larger of this fit's and ``fit``'s.
+
+    ``borders`` are the outer and the inner border's (ideal px points, radius m), ``fit`` their fit,
+    ``outer_axis`` (3,) the outer border's own closed-form axis. The inner border's arc is the face
+    against the tube's inside, lit wall and far edge, and its shape tilts the two borders' fit: over the
+    718 paper poses accepted on seeds 2026/7/8/11/14/16/19/20 the fit's axis was 0.87 deg off the truth
+    at the 99th percentile (1.09 at most, three inaccurate), the outer border's own 0.30 (0.63). The
+    outer border alone puts the face twice as far off along the view (mean 0.58 -> 1.03 mm on seed
+    11's), so the centre is both borders' fit on that axis. The gate sees no less spread than the two
+    borders' fit's (this fit's axis spread is 0). ``fit`` when this fit fails.
+    """
+    placed = fit_concentric(borders, K, CirclePose(fit.pose.center, outer_axis), fit_normal=False)
+    if placed is None:
+        return fit.pose, fit.spread
+    return placed.pose, PoseSpread(*(max(a, b) for a, b in zip(
+        (placed.spread.axis, placed.spread.lateral, placed.spread.axial),
+        (fit.spread.axis, fit.spread.lateral, fit.spread.axial))))
 
 
 def _far_told_reason(image_f: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,

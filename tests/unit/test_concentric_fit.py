@@ -49,3 +49,19 @@ def test_fit_recovers_the_pose_past_stray_points_and_frees_a_radius():
     assert np.degrees(np.arccos(min(1.0, fit.pose.normal @ n))) < 0.2
     assert abs(fit.radii[0] / 0.0425 - 1.01) < 0.003 and fit.radii[1] == 0.0385
     assert fit.spread.axis < np.deg2rad(0.2)
+
+
+def test_fit_with_the_normal_kept_fits_the_centre_only():
+    rng = np.random.default_rng(11)
+    n = np.array([0.1, 0.2, 1.0]) / np.linalg.norm([0.1, 0.2, 1.0])
+    truth = CirclePose(np.array([0.02, -0.01, 0.5]), n)
+    borders = list(zip(_border_points(truth, (0.0425, 0.0385), 330, 0.3, rng), (0.0425, 0.0385)))
+    tilted = n + np.array([0.02, 0.0, 0.0])
+    start = CirclePose(truth.center + 0.002, tilted / np.linalg.norm(tilted))
+    kept = fit_concentric(borders, K, start, fit_normal=False)
+    assert np.allclose(kept.pose.normal, start.normal, atol=1e-12)  # the normal is not fitted ...
+    assert kept.spread.axis == 0.0
+    assert np.linalg.norm(kept.pose.center - truth.center) < 2e-3  # ... the centre is
+    assert np.linalg.norm(kept.pose.center - truth.center) < np.linalg.norm(start.center - truth.center)
+    free = fit_concentric(borders, K, start)
+    assert np.degrees(np.arccos(min(1.0, free.pose.normal @ n))) < 0.2
