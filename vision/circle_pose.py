@@ -322,24 +322,22 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         d_radii = np.zeros((npar, len(pts_all)))
         d_radii[5] = np.where(owner == free, borders[free][1], 0.0)
 
-    def residuals(p):
-        c, n, radii, length = unpack(p)
+    first = 0 if fit_normal else 2  # the first parameter fitted: the normal's two, or the centre's
+
+    def residuals(q):
+        """Residuals and Jacobian (M, npar - first) over the fitted parameters ``q`` alone."""
+        c, n, radii, length = unpack(np.concatenate([np.zeros(first), q]))
         d_normal = np.zeros((npar, 3))
         d_normal[0] = (e1 - n * (n @ e1)) / length
         d_normal[1] = (e2 - n * (n @ e2)) / length
+        d_normal, d_c = d_normal[first:], d_center[first:]
         r_all = np.asarray(radii)[owner]
-        parts = [_circles_sampson(c + t * n, n, r_all[at], K, pts_all[at], d_normal, d_center + t * d_normal,
-                                  None if d_radii is None else d_radii[:, at])
+        parts = [_circles_sampson(c + t * n, n, r_all[at], K, pts_all[at], d_normal, d_c + t * d_normal,
+                                  None if d_radii is None else d_radii[first:, at])
                  for t, at in planes]
         return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
-    first = 0 if fit_normal else 2  # the first parameter fitted: the normal's two, or the centre's
-
-    def fitted_residuals(q):
-        r, J = residuals(np.concatenate([np.zeros(first), q]))
-        return r, J[:, first:]
-
-    sol = _robust_gauss_newton(fitted_residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][first:npar]),
+    sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][first:npar]),
                                SOFT_L1_SCALE_PX)
     if sol is None:
         return None
