@@ -303,8 +303,11 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     z = float(np.linalg.norm(start.center))
 
     npar = 5 if free is None else 6
+    first = 0 if fit_normal else 2  # the first parameter fitted: the normal's two, or the centre's
 
-    def unpack(p):
+    def unpack(q):
+        """Centre, unit normal, radii and the normal's length before normalising, of the fitted ``q``."""
+        p = np.concatenate([np.zeros(first), q])
         nn = n0 + p[0] * e1 + p[1] * e2
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
         return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
@@ -322,11 +325,9 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         d_radii = np.zeros((npar, len(pts_all)))
         d_radii[5] = np.where(owner == free, borders[free][1], 0.0)
 
-    first = 0 if fit_normal else 2  # the first parameter fitted: the normal's two, or the centre's
-
     def residuals(q):
         """Residuals and Jacobian (M, npar - first) over the fitted parameters ``q`` alone."""
-        c, n, radii, length = unpack(np.concatenate([np.zeros(first), q]))
+        c, n, radii, length = unpack(q)
         d_normal = np.zeros((npar, 3))
         d_normal[0] = (e1 - n * (n @ e1)) / length
         d_normal[1] = (e2 - n * (n @ e2)) / length
@@ -342,8 +343,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
     if sol is None:
         return None
     q, r, J_fitted = sol
-    x = np.concatenate([np.zeros(first), q])
-    c, n, radii, _ = unpack(x)
+    c, n, radii, _ = unpack(q)
     if c[2] <= 0 or min(radii) <= 0:
         return None
     m = len(r)

@@ -7,18 +7,18 @@ centre vote for borders shaped by the axis hint does (:mod:`vision.hint_hough`: 
 half their perimeter), and the pose from such a candidate must be confirmed by the tube's far end
 (or pinned by its rim). Every candidate of a method is refined at full resolution (undistorted
 sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
-borders the tube's far rim must not tell the other one, and tells it where the partners' edges are too
-weak to, the pose then confirmed by the far rim's steps), the other border refined too, the circle
-pose solved (closed form, then fitted to both borders at once, for strong borders both refined the
-axis then by the outer border's shape alone, the inner one's tilted by the tube's inside; a faint
-outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its radius free, the
-inner one only where it is clear of the lit tube wall, beside the dim wall at the face's step onto
-the wall's ramp (:mod:`vision.wall_ramp`),
-or, where the tube's far end shows clearly, with the far rim's points instead of the outer border's, the
-tube's length pinning the axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
+borders the tube's far rim must not tell the other one, and tells it where the partners' edges are
+too weak to, the pose then confirmed by the far rim's steps), the other border refined too, the
+circle pose solved (closed form, then fitted to both borders at once, for strong borders both
+refined the axis then by the outer border's shape alone, the inner one's tilted by the tube's
+inside; a faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its
+radius free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the
+face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
+clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
+axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
 image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
-borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
-annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
+borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly
+lit annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
 tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
 for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
 on scattered edge points off the borders' arcs, and the outer border's own axis must agree with the
@@ -45,7 +45,7 @@ doubt gives ``found=False`` with the reason.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -441,9 +441,7 @@ def _on_outer_axis(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, 
     placed = fit_concentric(borders, K, CirclePose(fit.pose.center, outer_axis), fit_normal=False)
     if placed is None:
         return fit.pose, fit.spread
-    return placed.pose, PoseSpread(*(max(a, b) for a, b in zip(
-        (placed.spread.axis, placed.spread.lateral, placed.spread.axial),
-        (fit.spread.axis, fit.spread.lateral, fit.spread.axial))))
+    return placed.pose, PoseSpread(*map(max, astuple(placed.spread), astuple(fit.spread)))
 
 
 def _far_told_reason(image_f: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
