@@ -15,7 +15,10 @@ covered enough gets fitted (least squares) to the points on it that are clear of
 wall (beside the wall the dark inside's outline is the wall's far edge, inside the border), and
 becomes the image ellipse (distorted px) of that circle, followed by its concentric partner as the
 outer border. The vote needs no particular part of a border, so a border hidden on half its
-perimeter (the envelope's inner border beside the lit tube wall) still has its centre. The hint
+perimeter (the envelope's inner border beside the lit tube wall) still has its centre. Where no
+circle covered enough for a core in full view gives a candidate, less covered ones do (a core
+hidden in part by an occluder or the frame's edge); not beside such a candidate, where the less
+covered circle is the tube's far rim inside the inner border. The hint
 only shapes the start: the candidate is refined on the image like any other.
 """
 
@@ -38,6 +41,12 @@ VOTE_STEP = 2            # px between the radii a point votes at (each line of v
 PEAKS = 3                # centre peaks examined, best first
 RADIAL_COS = np.cos(np.deg2rad(12.0))  # a point counts for a circle when its normal is this close to radial
 MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover
+MIN_COVERAGE_HIDDEN = 0.2  # ... when no circle of the view gives a candidate so: a core hidden in part (by an
+                           # occluder or the frame's edge). The core's inner border in the 1300 envelope views
+                           # of 13 sets: 8 circles below MIN_COVERAGE, 6 of them at 0.2 or more (the others
+                           # 0.134, 0.199). Taken where a better covered circle gave candidates, it lets in
+                           # the tube's far rim inside the inner border (0.22-0.25), whose candidates' poses
+                           # differ from the border's by more than one core's spread (11/293, 20/125)
 NESTED = 2               # circles kept about one centre peak, each inside the last
 CENTRE_SEARCH_PX = 4    # a peak's circle centred within this of it (px of the turned view)
 INLIER_PX = 1.5         # a circle's points (its least-squares fit's) within this of it, px of the turned view
@@ -154,7 +163,8 @@ def _clear_circle(q: np.ndarray, normal: np.ndarray, ideal: np.ndarray, centre: 
 def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint: np.ndarray) -> list[Ellipse]:
     """Ellipses (full-resolution, distorted px) of the circles of the hint's plane that the edge
     points' centre vote finds (see the module docstring), most covered first, each followed by its
-    concentric partner as the outer border (a start on the other border, refined its own way)."""
+    concentric partner as the outer border (a start on the other border, refined its own way); those
+    covered on :data:`MIN_COVERAGE_HIDDEN` only when none covered on :data:`MIN_COVERAGE` gives one."""
     f = work.scale
     edges = work.edges(recipe)
     pts, tan = edges.points, edges.tangent
@@ -200,7 +210,9 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
         peak = np.array([ix + 0.5, iy + 0.5]) + origin
         stretch = np.linalg.norm(_ray(peak, fv, pp))  # 1 / cos of its ray's angle to the hint
         sizes = radii[(radii >= r_lo * stretch) & (radii <= r_hi_axis * stretch)]
-        for centre, rho, coverage in _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio):
+        circles = _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio, MIN_COVERAGE_HIDDEN)
+        for k, (centre, rho, coverage) in enumerate(circles):
+            full_view = all(c[2] >= MIN_COVERAGE for c in circles[:k + 1])  # as the nesting at MIN_COVERAGE finds it
             circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp)
             if circle is None:
                 continue
@@ -211,14 +223,15 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
             for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio)):
                 e = partner_ellipse(face, rho / fv, ratio, camera)
                 if e is not None and border_shape_reason(e, recipe) is None:
-                    found.append((-coverage, rank, e))
+                    found.append((-coverage, rank, e, full_view))
+    found = [c for c in found if c[3]] or found  # the hidden core's circles only when no other gives a candidate
     found.sort(key=lambda c: c[:2])
-    return [e for _, _, e in found]
+    return [c[2] for c in found]
 
 
 def _nested_circles(pts: np.ndarray, normal: np.ndarray, peak: np.ndarray, sizes: np.ndarray, density: float,
-                    ratio: float) -> list[tuple[np.ndarray, float, float]]:
-    """The circles about a centre ``peak`` (2,) px covered by at least :data:`MIN_COVERAGE` of their
+                    ratio: float, min_coverage: float = MIN_COVERAGE) -> list[tuple[np.ndarray, float, float]]:
+    """The circles about a centre ``peak`` (2,) px covered by at least ``min_coverage`` of their
     perimeter (:func:`best_circle` of ``pts`` (N, 2) px, unit ``normal`` (N, 2), radii ``sizes`` (R,)
     px, ``density``): the best covered, then the best covered of the radii inside ``ratio`` (the
     core's inner to outer radius) times it, up to :data:`NESTED` circles, each (centre (2,), radius,
@@ -227,7 +240,7 @@ def _nested_circles(pts: np.ndarray, normal: np.ndarray, peak: np.ndarray, sizes
     circles = []
     while len(sizes) >= 3 and len(circles) < NESTED:
         centre, rho, coverage = best_circle(pts, normal, peak, sizes, density)
-        if coverage < MIN_COVERAGE:
+        if coverage < min_coverage:
             break
         circles.append((centre, rho, coverage))
         sizes = sizes[sizes < ratio * rho]

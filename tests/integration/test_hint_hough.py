@@ -9,6 +9,7 @@ from vision.border import clear_of_wall, partner_ellipse
 from vision.circle_pose import CirclePose
 from vision.detect import detect_core, evaluate_candidate
 from vision.edges import WorkImage
+from vision import hint_hough
 from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.recipes import builtin_recipe
@@ -61,3 +62,28 @@ def test_the_vote_looks_inside_a_better_covered_circle_about_the_cores_centre():
                             recipe.radius_ratio, MODEL)
     cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[:detect.MAX_CANDIDATES]
     assert min(ellipse_change(c, inner) for c in cands) < 4.0
+
+
+def test_a_core_no_circle_of_the_vote_covers_as_a_core_in_full_view_is_found_from_a_less_covered_one():
+    # a dark view (set 16, view 221): the inner border's circle is covered on 0.296 of its perimeter,
+    # and the one that is covered more (the winding's outer edge about the core's centre) gives no
+    # ellipse of the recipe's shape; so nothing but the less covered circle gives a candidate
+    image, truth, hint = _bench_view(221, 16)
+    recipe = builtin_recipe("envelope")
+    det = detect_core(image, recipe, MODEL, hint)
+    assert det.found and det.method == "hough", det.reason
+    assert _axis_deg(det.reel2cam, truth) <= 1.0
+    assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.005
+
+
+def test_less_covered_circles_stay_out_beside_a_candidate_covered_as_a_core_in_full_view(monkeypatch):
+    # set 11, view 293: beside the inner border's circle the vote finds the tube's far rim inside it,
+    # covered on 0.25; its candidates give poses 3.6 mm from the border's along the axis, which would
+    # make two cores of one
+    image, truth, hint = _bench_view(293, 11)
+    recipe = builtin_recipe("envelope")
+    det = detect_core(image, recipe, MODEL, hint)
+    assert det.found, det.reason
+    assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.005
+    monkeypatch.setattr(hint_hough, "MIN_COVERAGE", hint_hough.MIN_COVERAGE_HIDDEN)
+    assert not detect_core(image, recipe, MODEL, hint).found

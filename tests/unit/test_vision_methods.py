@@ -14,7 +14,8 @@ from vision.detect import Detection, detect_core
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct
-from vision.hint_hough import MIN_COVERAGE, _nested_circles, hinted_candidates
+from vision import hint_hough
+from vision.hint_hough import MIN_COVERAGE, MIN_COVERAGE_HIDDEN, _nested_circles, hinted_candidates
 from vision.hough import hough_candidates
 from vision.rbrown import rbrown_candidates
 from vision.recipes import REEL_TYPES, builtin_recipe, load_recipe
@@ -275,21 +276,64 @@ def test_hint_vote_finds_a_half_hidden_border_that_the_pair_hough_misses():
     truth = _view(0.55, 25.0, 1.2, (0.015, 0.01))
     image = draw_core(truth, np.random.default_rng(5), levels=(12, 110, 110))
     inner = _border(truth, 0.077)
-    a, b, th = inner.axes_px[0] / 2 * 1.08, inner.axes_px[1] / 2 * 1.08, np.deg2rad(inner.angle_deg)
-    t = np.deg2rad(np.linspace(-80.0, 80.0, 81))
+    _fill_sector(image, inner, -80.0, 80.0, 110)
+    recipe, hint = builtin_recipe("envelope"), _hint_off(truth)
+    assert all(_off(c, inner) > 6.0 for c in hough_candidates(WorkImage.of(image), recipe))  # no pair holds both ends
+    cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)
+    assert cands and _off(cands[0], inner) < 4.0
+
+
+def _fill_sector(image, ellipse, lo_deg, hi_deg, level, scale=1.08):
+    """Fill the sector of ``ellipse`` (its axes times ``scale``) between the parameter angles
+    ``lo_deg``..``hi_deg`` from the major axis with grey ``level``: the border hidden there."""
+    a, b, th = ellipse.axes_px[0] / 2 * scale, ellipse.axes_px[1] / 2 * scale, np.deg2rad(ellipse.angle_deg)
+    t = np.deg2rad(np.linspace(lo_deg, hi_deg, 81))
     turn = np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
     arc = np.column_stack([a * np.cos(t), b * np.sin(t)]) @ turn
-    wall = np.vstack([[0.0, 0.0], arc]) + inner.center_px
-    cv2.fillPoly(image, [np.round(wall).astype(np.int32)], 110, cv2.LINE_AA)
-    recipe = builtin_recipe("envelope")
+    cv2.fillPoly(image, [np.round(np.vstack([[0.0, 0.0], arc]) + ellipse.center_px).astype(np.int32)], level,
+                 cv2.LINE_AA)
+
+
+def _hint_off(truth):
+    """An axis hint 1.5 deg off the core's axis."""
     tilt = frame_with_z(truth.rotation[:, 2], np.zeros(3)).rotation
-    hint = tilt @ np.array([np.sin(np.deg2rad(1.5)), 0.0, np.cos(np.deg2rad(1.5))])  # 1.5 deg off
-    def off(c):
-        return max(np.hypot(*np.subtract(c.center_px, inner.center_px)), abs(c.axes_px[0] - inner.axes_px[0]) / 2,
-                   abs(c.axes_px[1] - inner.axes_px[1]) / 2)
-    assert all(off(c) > 6.0 for c in hough_candidates(WorkImage.of(image), recipe))  # no pair holds both ends
-    cands = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)
-    assert cands and off(cands[0]) < 4.0
+    return tilt @ np.array([np.sin(np.deg2rad(1.5)), 0.0, np.cos(np.deg2rad(1.5))])
+
+
+def _off(c, e):
+    """Largest change of centre and semi-axes from ellipse ``e`` to ``c``, px."""
+    return max(np.hypot(*np.subtract(c.center_px, e.center_px)), abs(c.axes_px[0] - e.axes_px[0]) / 2,
+               abs(c.axes_px[1] - e.axes_px[1]) / 2)
+
+
+def test_hint_vote_takes_a_less_covered_border_when_no_circle_is_covered_as_a_core_in_full_view(monkeypatch):
+    # the inner border beside the lit wall (as above) and an occluder as bright as the face over its
+    # other end: a quarter of its perimeter shows, less than a core in full view shows
+    truth = _view(0.55, 25.0, 1.2, (0.015, 0.01))
+    image = draw_core(truth, np.random.default_rng(5), levels=(12, 110, 110))
+    inner = _border(truth, 0.077)
+    _fill_sector(image, inner, -80.0, 80.0, 110)
+    _fill_sector(image, inner, 140.0, 220.0, 110)
+    work, recipe, hint = WorkImage.of(image), builtin_recipe("envelope"), _hint_off(truth)
+    cands = hinted_candidates(work, recipe, MODEL, hint)
+    assert cands and _off(cands[0], inner) < 6.0  # a start the refinement's window (~8 px here) reaches
+    monkeypatch.setattr(hint_hough, "MIN_COVERAGE_HIDDEN", MIN_COVERAGE)
+    assert hinted_candidates(work, recipe, MODEL, hint) == []
+
+
+def test_hint_vote_leaves_out_less_covered_circles_beside_one_covered_as_a_core_in_full_view(monkeypatch):
+    # the inner border beside the lit wall (as above) and, inside it, a quarter of a smaller circle
+    # (as the tube's far rim shows against the lit wall): its candidates would be a second core
+    truth = _view(0.55, 25.0, 1.2, (0.015, 0.01))
+    image = draw_core(truth, np.random.default_rng(5), levels=(12, 110, 110))
+    inner = _border(truth, 0.077)
+    _fill_sector(image, inner, -80.0, 80.0, 110)
+    _fill_sector(image, inner, 120.0, 240.0, 80, scale=0.85)
+    work, recipe, hint = WorkImage.of(image), builtin_recipe("envelope"), _hint_off(truth)
+    cands = hinted_candidates(work, recipe, MODEL, hint)
+    assert len(cands) == 2 and _off(cands[0], inner) < 4.0  # the inner border and its partner
+    monkeypatch.setattr(hint_hough, "MIN_COVERAGE", MIN_COVERAGE_HIDDEN)  # every circle as a core in full view
+    assert any(_off(c, inner.axes_scaled(0.85)) < 6.0 for c in hinted_candidates(work, recipe, MODEL, hint))
 
 
 def test_hint_vote_takes_no_votes_from_views_more_oblique_than_the_recipe_allows(scene):
