@@ -15,11 +15,12 @@ inside; a faint outer border, as the envelope's, refined by :mod:`vision.faint` 
 radius free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the
 face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
 clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
-axis) and gated: recipe ranges, fit (the edge support counted over the part of a border in the
-image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
-borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly
-lit annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the
-tube's far end (:mod:`vision.far_end`; unless its rim pinned the pose);
+axis; seen nearly frontally, where only the far rim's search clear of the front border finds it, on
+the axis it pins) and gated: recipe ranges, fit (the edge support counted over the part of a border in
+the image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
+borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
+annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the tube's
+far end (:mod:`vision.far_end`; unless its rim pinned the pose);
 for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
 on scattered edge points off the borders' arcs, and the outer border's own axis must agree with the
 two borders'. A faint border's candidate that does not settle under the refinement is refined as the
@@ -441,7 +442,13 @@ def _on_outer_axis(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, 
     placed = fit_concentric(borders, K, CirclePose(fit.pose.center, outer_axis), fit_normal=False)
     if placed is None:
         return fit.pose, fit.spread
-    return placed.pose, PoseSpread(*map(max, astuple(placed.spread), astuple(fit.spread)))
+    return placed.pose, _larger_spread(placed.spread, fit.spread)
+
+
+def _larger_spread(a: PoseSpread, b: PoseSpread) -> PoseSpread:
+    """Each part of the spread the larger of ``a``'s and ``b``'s: a pose fitted with its axis held (spread 0
+    there) is no surer than the fit that gave the axis."""
+    return PoseSpread(*map(max, astuple(a), astuple(b)))
 
 
 def _far_told_reason(image_f: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
@@ -538,6 +545,20 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     two borders' fit itself when it does not hold (the far rim then searched from the inner
     border's own axis, else the hint's): the outer border must then still lie at the core's radius
     (within :data:`FAINT_RADIUS_REL`, its points' median on the pose's plane).
+
+    Where the far end does not show clearly so (seen nearly frontally, its visible arc's ends run under
+    the front inner border, whose step the search takes there) but the two borders' fit passes its
+    agreement checks, the far rim is searched again clear of the front border
+    (:func:`vision.far_end.far_rim_points` with ``clear_of_front``). Near-frontal, the borders' shapes
+    give the axis only loosely (some 0.2 px of shape per degree at 7 deg from frontal), and the film's
+    streaks and the lit wall bias them by more. Where the far rim shows so, its fit with the inner
+    border's points gives the axis, and the centre is the two borders' fit on that axis, which must hold
+    their points (RMS below the recipe's residual; else the far rim and the borders disagree: refused):
+    the far rim's arc, shorter, places the face less well along the view than the borders do (a
+    candidate's depth 3.1 mm off where the borders' was 1.4 mm). A part of the rim only, it does not
+    count as the far rim pinning the pose (no points are returned): the far end's check still applies,
+    and a candidate of weaker evidence must still have its pose confirmed by it (one pinned so, not
+    confirmed, was 9.7 mm off along the view, its inner border's points inside the border).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -579,20 +600,33 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
         return fit, f"outer border: {why}", None
     why = (_agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
            or _agreement_reason("inner", start.normal, fit.pose.normal, INNER_AGREEMENT_RAD))
-    return fit, why or "", None
+    if why:
+        return fit, why, None
+    pinned, _ = _pinned_by_far_rim(inner_pts, camera, recipe, image_f, fit.pose.center, (fit.pose.normal, hint),
+                                   clear_of_front=True)
+    if pinned is None:
+        return fit, "", None
+    borders = [(ref_o.points_ideal, outer_r), (inner_pts, ratio * outer_r)]
+    placed = fit_concentric(borders, camera.K, CirclePose(fit.pose.center, pinned.pose.normal), free=0,
+                            fit_normal=False)
+    if placed is None or placed.rms_px > recipe.max_residual_px:
+        return fit, "the two borders do not fit the axis the tube's far rim pins", None
+    spread = _larger_spread(placed.spread, pinned.spread)
+    return ConcentricFit(placed.pose, placed.rms_px, spread, placed.radii), "", None
 
 
 def _pinned_by_far_rim(inner_pts: np.ndarray, camera: CameraModel, recipe: Recipe, image_f: np.ndarray,
-                       centre: np.ndarray, axes: tuple[np.ndarray | None, ...]
+                       centre: np.ndarray, axes: tuple[np.ndarray | None, ...], clear_of_front: bool = False
                        ) -> tuple[ConcentricFit | None, np.ndarray | None]:
     """The pose of the inner border's points ``inner_pts`` (N, 2) ideal px and the tube's far rim fitted
-    at once, the far rim searched (:func:`vision.far_end.far_rim_points`) about ``centre`` (3,) m from
-    each of ``axes`` in turn (unit (3,), None skipped), and the far rim's points (M, 2) ideal px; both
-    None when it does not show clearly or the fit does not hold both (RMS above the recipe's residual)."""
+    at once, the far rim searched (:func:`vision.far_end.far_rim_points`, ``clear_of_front`` passed on)
+    about ``centre`` (3,) m from each of ``axes`` in turn (unit (3,), None skipped), and the far rim's
+    points (M, 2) ideal px; both None when it does not show clearly or the fit does not hold both (RMS
+    above the recipe's residual)."""
     inner_r = recipe.radius_ratio * recipe.core_outer_diameter / 2.0
     for axis in axes:
         far = None if axis is None else far_rim_points(image_f, camera, CirclePose(centre, axis), inner_r,
-                                                        recipe.thickness)
+                                                        recipe.thickness, clear_of_front)
         if far is None:
             continue
         far = camera.undistort_pixels(far)

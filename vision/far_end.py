@@ -225,8 +225,20 @@ def _along_rim(d: np.ndarray, index: np.ndarray) -> np.ndarray:
     return out
 
 
+def front_gaps_px(camera: CameraModel, pose: CirclePose, inner_radius: float, thickness: float) -> np.ndarray:
+    """Per far rim point of ``pose`` (:data:`POINTS`,): how far its image lies from the front inner border's,
+    px, at the front border's point on the same radius of the face as where the ray to the rim point crosses
+    the face (0 where the far rim passes under the front border, at the ends of its visible arc)."""
+    rims, _ = _visible_rims([pose], inner_radius, thickness)
+    rim = rims[0, :POINTS]
+    crossing = rim * ((pose.center @ pose.normal) / (rim @ pose.normal))[:, None]
+    radial = crossing - pose.center
+    front = pose.center + inner_radius * radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    return np.linalg.norm(camera.project(front) - camera.project(rim), axis=1)
+
+
 def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
-                   thickness: float) -> np.ndarray | None:
+                   thickness: float, clear_of_front: bool = False) -> np.ndarray | None:
     """The far rim's dark-to-lit step points, (N, 2) px, or None when the far end does not show clearly.
 
     The axis of ``pose`` is tilted (its centre fixed) pass by pass, with a narrowing search window
@@ -238,6 +250,13 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     :data:`RIM_MIN_POINTS`): where the far end is too dim the strongest steps are noise, scattered
     over the window. The points are the image's own (the tilt only finds them); fitted with the
     front border they pin the axis by the tube's length.
+
+    ``clear_of_front``: each pass leaves out the normals whose window reaches the front inner border
+    (:func:`front_gaps_px` within the window's half-width), for a long tube seen nearly frontally (the
+    envelope's): there the far rim's visible arc ends under the front border, whose step, stronger than
+    the dim far end's, the window takes instead (on seed 13's view 152, 11 deg from frontal, some 3.5 px
+    off the rim at both ends, which holds the steps' RMS above :data:`RIM_MAX_RMS_PX`). A short tube's (a
+    tag core's) far rim lies within the first window of the front border all round: not for it.
     """
     n = pose.normal
     for half in SEARCH_WINDOWS_PX:
@@ -246,6 +265,8 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         poses = [CirclePose(pose.center, m) for m in (n, *tilts)]
         px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, half, image.shape)
         sel = vis[0] & inside[0]  # whole windows inside the image (as normal_profiles keeps them)
+        if clear_of_front:
+            sel &= front_gaps_px(camera, poses[0], inner_radius, thickness) > half
         if sel.sum() < RIM_MIN_POINTS:
             return None
         rim, out = px[0][sel], out[0][sel]

@@ -11,18 +11,19 @@ from test_vision_methods import MODEL, _view
 RI, T = 0.0385, 0.1
 
 
-def _tube_view(truth, rng, ri=RI, thickness=T):
+def _tube_view(truth, rng, ri=RI, thickness=T, levels=(100, 60, 5)):
     """A core face with its hole (radius ``ri``): the lit tube wall inside, dark beyond the tube's far end
-    (``thickness`` deep)."""
+    (``thickness`` deep); ``levels`` the face's, the wall's and beyond the far end's grey levels."""
     pose = CirclePose(truth.translation, truth.rotation[:, 2])
-    img = np.full((MODEL.height, MODEL.width), 100, np.uint8)
+    face, wall, beyond = levels
+    img = np.full((MODEL.height, MODEL.width), face, np.uint8)
     front = np.zeros_like(img)
     far = np.zeros_like(img)
     cv2.fillPoly(front, [np.round(MODEL.project(ring_points(pose, np.array([ri]), 360))).astype(np.int32)], 255)
     far_pose = CirclePose(pose.center + thickness * pose.normal, pose.normal)
     cv2.fillPoly(far, [np.round(MODEL.project(ring_points(far_pose, np.array([ri]), 360))).astype(np.int32)], 255)
-    img[front > 0] = 60                    # the lit wall seen through the hole
-    img[(front > 0) & (far > 0)] = 5       # beyond the far end
+    img[front > 0] = wall                    # the lit wall seen through the hole
+    img[(front > 0) & (far > 0)] = beyond    # beyond the far end
     img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0) + rng.normal(0, 2.0, img.shape).astype(np.float32)
     return pose, img
 
@@ -68,6 +69,23 @@ def test_the_far_rim_is_found_from_an_axis_two_degrees_off():
     rim = MODEL.project(ring_points(far, np.array([RI]), 7200))
     gap = np.min(np.linalg.norm(pts[:, None, :] - rim[None], axis=2), axis=1)
     assert np.median(gap) < 0.5 and gap.max() < 2.0  # on the true rim (its blurred step)
+
+
+def test_clear_of_the_front_border_the_far_rim_is_found_to_the_ends_of_its_arc():
+    # nearly frontal, a bright face: the far rim's visible arc ends under the front inner border, whose step
+    # (face over wall) is stronger than the far rim's (wall over the dark beyond it)
+    pose, img = _tube_view(_view(0.6, 6.0, 0.5), np.random.default_rng(11), levels=(220, 40, 10))
+    far = CirclePose(pose.center + T * pose.normal, pose.normal)
+    rim = MODEL.project(ring_points(far, np.array([RI]), 7200))
+    start = tilted(pose, np.deg2rad(1.5), 1.0)
+
+    def gaps(pts):
+        return np.min(np.linalg.norm(pts[:, None, :] - rim[None], axis=2), axis=1)
+
+    clear = far_rim_points(img, MODEL, start, RI, T, clear_of_front=True)
+    assert clear is not None and len(clear) >= 40 and gaps(clear).max() < 1.0
+    whole = far_rim_points(img, MODEL, start, RI, T)
+    assert whole is not None and gaps(whole).max() > 1.5  # the arc's ends on the front border's step
 
 
 def test_no_far_rim_where_the_far_end_does_not_show():
