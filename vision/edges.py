@@ -118,8 +118,13 @@ class WorkImage:
         if "coarse" not in self._copies:
             k = self.coarse_factor
             h, w = self.full.shape
-            self._copies["coarse"] = self.full if k == 1 else cv2.resize(
-                self.full[: h - h % k, : w - w % k], (w // k, h // k), interpolation=cv2.INTER_AREA)
+            if k == 1:
+                self._copies["coarse"] = self.full
+            elif k % 2 or k == 2:
+                self._copies["coarse"] = cv2.resize(self.full[: h - h % k, : w - w % k], (w // k, h // k),
+                                                    interpolation=cv2.INTER_AREA)
+            else:
+                self._copies["coarse"] = block_mean_halved(self.full_float[: h - h % k, : w - w % k], k)
         return self._copies["coarse"]
 
     def cached(self, key: tuple, make):
@@ -150,6 +155,21 @@ def area_resized(image_f: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     cols = cv2.resize(image_f, (w, image_f.shape[0]), interpolation=cv2.INTER_AREA)
     both = cv2.resize(cols, (w, h), interpolation=cv2.INTER_AREA)
     return np.rint(both, out=both).astype(np.uint8)
+
+
+def block_mean_halved(image_f: np.ndarray, k: int) -> np.ndarray:
+    """``image_f`` (h, w) float32 of integer grey levels, both sides multiples of the even ``k`` (> 2),
+    area-averaged over ``k`` x ``k`` blocks, uint8: the image ``cv2.resize`` with ``INTER_AREA`` gives of
+    the uint8 image, made as a halving (OpenCV's vectorised 2 x 2 path) and a ``k / 2`` block mean of the
+    float copy. The sums of quarter grey levels are exact, and the mean is rounded half to even as
+    OpenCV's uint8 block mean is (for ``k`` > 2; at ``k`` = 2 its vectorised path rounds half up). At
+    ``k`` = 4 OpenCV's uint8 block mean costs some 2.5 times as much (measured, OpenCV 4.14; every pixel
+    the same over 390 rendered views and random images for k = 4, 6, 8).
+    """
+    h, w = image_f.shape
+    half = cv2.resize(image_f, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    out = cv2.resize(half, (w // k, h // k), interpolation=cv2.INTER_AREA)
+    return np.rint(out, out=out).astype(np.uint8)
 
 
 def extract_edges(small: np.ndarray, sigma: float, min_length: float, min_feat: int) -> EdgeMap:

@@ -21,6 +21,20 @@ def test_coarse_copy_is_the_block_mean_over_an_integer_factor():
     assert np.abs(work.coarse.astype(float) - blocks).max() <= 0.5 + 1e-9
 
 
+@pytest.mark.parametrize("k", [4, 6, 8])
+def test_coarse_copy_of_an_even_factor_is_opencvs_area_resize_pixel_for_pixel(k):
+    from vision.edges import block_mean_halved
+
+    rng = np.random.default_rng(k)
+    h, w = 1544 // k * k, 2064 // k * k
+    # noise, and steps of a few grey levels: every rounding case of the mean (ties included)
+    for img in (_image(h, w, seed=k), (rng.integers(0, 4, (h, w)) + 64 * rng.integers(0, 4, (h, w))).astype(np.uint8)):
+        expected = cv2.resize(img, (w // k, h // k), interpolation=cv2.INTER_AREA)
+        assert np.array_equal(block_mean_halved(img.astype(np.float32), k), expected)
+    if k == 4:  # the camera's 2064 x 1544 image: the coarse copy is made so
+        assert np.array_equal(WorkImage.of(img).coarse, expected)
+
+
 def test_coarse_copy_leaves_out_a_partial_last_block():
     img = _image(1003, 1501)
     work = WorkImage.of(img)
