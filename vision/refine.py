@@ -109,12 +109,16 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
     my += base[:, 1, None]
     prof = cv2.remap(image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
     prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3)
-    # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64
-    deriv = np.empty(prof.shape)
-    np.subtract(prof[:, 2:], prof[:, :-2], out=deriv[:, 1:-1], dtype=np.float64)
-    deriv[:, 1:-1] /= 2.0 * STEP_PX
+    # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64: over
+    # the profiles laid end to end (contiguous, some three times faster than row by row), the differences
+    # across two profiles' ends then replaced by each profile's one-sided ones
+    flat = prof.astype(np.float64).ravel()
+    deriv = np.empty(flat.size)
+    np.subtract(flat[2:], flat[:-2], out=deriv[1:-1])
+    np.divide(deriv[1:-1], 2.0 * STEP_PX, out=deriv[1:-1])
+    deriv, prof = deriv.reshape(prof.shape), flat.reshape(prof.shape)
     for end, (a, b) in ((0, (1, 0)), (-1, (-1, -2))):
-        np.subtract(prof[:, a], prof[:, b], out=deriv[:, end], dtype=np.float64)
+        np.subtract(prof[:, a], prof[:, b], out=deriv[:, end])
         deriv[:, end] /= STEP_PX
     return base, normal, offsets, deriv
 

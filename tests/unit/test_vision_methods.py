@@ -138,6 +138,22 @@ def test_outside_in_refinement_settles_on_the_outer_border_from_between_the_bord
     assert off(refine(image, MODEL, inner, 0.75 * gap, outermost=True).image, inner) < 0.5
 
 
+def test_normal_profiles_derivative_is_numpys_gradient_of_each_profile():
+    from vision.refine import STEP_PX, normal_profiles
+
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (40, 60)).astype(np.float32)
+    base = np.array([[20.0, 10.0], [30.0, 11.0], [25.0, 30.0]])  # whole px, along the rows: the samples are
+    normal = np.array([[1.0, 0.0], [1.0, 0.0], [-1.0, 0.0]])     # the pixels and the means of neighbours
+    _, _, offsets, deriv = normal_profiles(image, base, normal, 6.0, 1e-3)  # (a blur of one tap)
+    for row, (p, n) in enumerate(zip(base, normal)):
+        x = p[0] + n[0] * offsets
+        lo = np.floor(x).astype(int)
+        frac = (x - lo).astype(np.float32)
+        samples = image[int(p[1]), lo] * (1 - frac) + image[int(p[1]), np.minimum(lo + 1, 59)] * frac
+        assert np.array_equal(deriv[row], np.gradient(samples.astype(np.float64), STEP_PX))
+
+
 def test_a_candidate_inside_the_hole_is_grown_to_the_outer_border(monkeypatch):
     # a tag core (thin annulus); the only candidate lies inside the hole, 1.5 annulus widths within the
     # inner border (a dark contour cut short by the lit tube wall): no border refines where it is
