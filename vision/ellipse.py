@@ -115,14 +115,17 @@ def ellipse_from_conic(coeffs: np.ndarray) -> Ellipse | None:
     c = np.asarray(coeffs, dtype=float)
     if not np.isfinite(c).all():
         return None
-    A, B, C, D, E, F = c  # numpy scalars: a degenerate conic overflows to inf, not to an exception
+    A, B, C, D, E, F = c.tolist()  # Python floats: NumPy's scalar arithmetic, to the last bit, at less cost
     disc = B * B - 4 * A * C
     if disc >= 0:
         return None
     u0 = (2 * C * D - B * E) / disc
     v0 = (2 * A * E - B * D) / disc
     # value of the conic at the centre; the ellipse is {Q(x - x0) = -Fc} with Q the quadratic part
-    Fc = A * u0 ** 2 + B * u0 * v0 + C * v0 ** 2 + D * u0 + E * v0 + F
+    try:
+        Fc = A * u0 ** 2 + B * u0 * v0 + C * v0 ** 2 + D * u0 + E * v0 + F
+    except OverflowError:  # a centre beyond 1e154 px: NumPy's infinite (or NaN) Fc gives no ellipse either
+        return None
     w, V = lapack.eigh(np.array([[A, B / 2], [B / 2, C]]))
     semi = -Fc / w
     if Fc == 0 or not (semi[0] > 0 and semi[1] > 0):
@@ -135,9 +138,10 @@ def ellipse_from_conic(coeffs: np.ndarray) -> Ellipse | None:
 
 def sampson_distance(coeffs: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """First-order geometric distance (N,) of points (N, 2) to the conic, px."""
-    A, B, C, D, E, F = np.asarray(coeffs, dtype=float)
+    A, B, C, D, E, F = np.asarray(coeffs, dtype=float).tolist()
     u, v = pts[:, 0], pts[:, 1]
-    q = A * u * u + B * u * v + C * v * v + D * u + E * v + F
+    Bu = B * u
+    q = A * u * u + Bu * v + C * v * v + D * u + E * v + F
     gu = 2 * A * u + B * v + D
-    gv = B * u + 2 * C * v + E
+    gv = Bu + 2 * C * v + E
     return np.abs(q) / np.maximum(np.hypot(gu, gv), 1e-12)

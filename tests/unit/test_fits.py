@@ -34,6 +34,12 @@ def test_conic_round_trip(e):
     assert sampson_distance(conic_from_ellipse(e), pts).max() < 1e-6 * e.axes_px[0]
 
 
+def test_a_conic_whose_centre_overflows_is_no_ellipse():
+    # A = C = 1e-160, B = 0: the discriminant is subnormal and the centre some 5e159 px out, whose square
+    # overflows; NumPy's scalars made the conic's value there infinite, which gives no ellipse either
+    assert ellipse_from_conic(np.array([1e-160, 0.0, 1e-160, 1.0, 0.0, -1.0])) is None
+
+
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(ellipses)
 def test_linear_fits_recover_exact_points(e):
