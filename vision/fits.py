@@ -201,10 +201,11 @@ def _closest_phi(p: np.ndarray, phi: np.ndarray, pts: np.ndarray, steps: int = 4
     c, s = np.cos(th), np.sin(th)
     d = pts - [cx, cy]
     x, y = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    ab, xa, yb = a * a - b * b, x * a, y * b  # the products every step takes first
     for _ in range(steps):
         cp, sp = np.cos(phi), np.sin(phi)
-        f = (a * a - b * b) * sp * cp - x * a * sp + y * b * cp
-        df = (a * a - b * b) * (cp * cp - sp * sp) - x * a * cp - y * b * sp
+        f = ab * sp * cp - xa * sp + yb * cp
+        df = ab * (cp * cp - sp * sp) - xa * cp - yb * sp
         phi = phi - f / np.where(np.abs(df) > 1e-12, df, 1e-12)
     return phi
 
