@@ -14,6 +14,7 @@ quality.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -49,8 +50,6 @@ class Refined:
         Median edge step along the normals, grey levels per px (signed: > 0 brighter outside).
     points_ideal : ndarray (N, 2)
         The inlier undistorted edge points.
-    cov : ndarray (5, 5) or None
-        Covariance of the ideal fit's ``(cx, cy, a, b, theta)``.
     """
 
     image: Ellipse
@@ -59,7 +58,12 @@ class Refined:
     support: float
     contrast: float
     points_ideal: np.ndarray
-    cov: np.ndarray | None
+
+    @functools.cached_property
+    def cov(self) -> np.ndarray | None:
+        """Covariance (5, 5) of the ideal fit's ``(cx, cy, a, b, theta)`` (:func:`vision.fits.geometric_covariance`),
+        made on first use: only a near-frontal pose's spread takes it (some 0.3 ms a border)."""
+        return geometric_covariance(self.points_ideal, self.ideal)
 
 
 def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int = NORMALS
@@ -251,4 +255,4 @@ def refined_from_points(e: Ellipse, pts: np.ndarray, contrast: float, camera: Ca
         return None
     ideal, rms = geo
     return Refined(image=e, ideal=ideal, residual_px=rms, support=len(ideal_pts) / NORMALS,
-                   contrast=contrast, points_ideal=ideal_pts, cov=geometric_covariance(ideal_pts, ideal))
+                   contrast=contrast, points_ideal=ideal_pts)

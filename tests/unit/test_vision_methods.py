@@ -154,6 +154,21 @@ def test_normal_profiles_derivative_is_numpys_gradient_of_each_profile():
         assert np.array_equal(deriv[row], np.gradient(samples.astype(np.float64), STEP_PX))
 
 
+def test_a_refined_borders_covariance_is_made_once_and_only_when_asked_for(monkeypatch):
+    import vision.refine as refine_module
+
+    truth = _view(0.6, 25.0, 2.0, (-0.02, 0.01))
+    image = draw_core(truth, np.random.default_rng(3), levels=(5, 120, 190)).astype(np.float32)
+    made = []
+    real = refine_module.geometric_covariance
+    monkeypatch.setattr(refine_module, "geometric_covariance", lambda *a: made.append(1) or real(*a))
+    ref = refine(image, MODEL, _border(truth, 0.085), 4.0)
+    assert ref is not None and made == []
+    cov = ref.cov
+    assert ref.cov is cov and made == [1]
+    assert np.array_equal(cov, real(ref.points_ideal, ref.ideal))
+
+
 def test_a_candidate_inside_the_hole_is_grown_to_the_outer_border(monkeypatch):
     # a tag core (thin annulus); the only candidate lies inside the hole, 1.5 annulus widths within the
     # inner border (a dark contour cut short by the lit tube wall): no border refines where it is
