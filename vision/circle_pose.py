@@ -143,10 +143,11 @@ def pose_spread(ellipse: Ellipse, cov: np.ndarray, K: np.ndarray, radius: float,
 
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) spanning the plane of unit ``normal`` (3,), as :func:`ring_points` takes them."""
-    n0, n1, n2 = normal
+    n0, n1, n2 = normal.tolist()  # Python floats: the same arithmetic, without NumPy's scalar overhead
     x = np.array([0.0, n2, -n1]) if abs(n0) < 0.9 else np.array([-n2, 0.0, n0])  # normal x e_x or x e_y
     x /= np.sqrt(x @ x)
-    y = np.array([n1 * x[2] - n2 * x[1], n2 * x[0] - n0 * x[2], n0 * x[1] - n1 * x[0]])
+    x0, x1, x2 = x.tolist()
+    y = np.array([n1 * x2 - n2 * x1, n2 * x0 - n0 * x2, n0 * x1 - n1 * x0])
     return x, y
 
 
@@ -168,9 +169,9 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     x, y = plane_basis(normal)
     Hi = lapack.inv(K @ np.column_stack([x, y, center]))
     u = pts[:, :2] @ Hi[:, :2].T + Hi[:, 2]
-    D = np.ones((len(pts), 3))  # diag(1, 1, -r^2) per point
-    D[:, 2] = -(radii * radii)
-    Du = D * u
+    minus_r2 = -(radii * radii)  # D = diag(1, 1, -r^2) per point, applied by scaling the last column
+    Du = u.copy()
+    Du[:, 2] *= minus_r2
     q = (Du * u).sum(axis=1)
     g = 2.0 * (Du @ Hi[:, :2])
     norm_g = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
@@ -189,10 +190,12 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     Dua = Du @ a.T
     # dq = 2 (D u . du) and the change of g along it, dg = 2 (D du) Hi[:, :2], taken as g . dg (all the
     # Jacobian needs of it) = 2 (s (D h . a) + (D u . a) (g . b[:2])) with h = Hi[:, :2] g
-    dq = 2.0 * (s * Dua)
-    gdg = 2.0 * (s * ((D * (g @ Hi[:, :2].T)) @ a.T) + Dua * (g @ b[:, :2].T))
-    dq = dq[:, :npar] + dq[:, npar:]
-    gdg = gdg[:, :npar] + gdg[:, npar:]  # (N, P)
+    Dh = g @ Hi[:, :2].T
+    Dh[:, 2] *= minus_r2
+    sa = s * Dua
+    dq = 2.0 * (sa[:, :npar] + sa[:, npar:])  # the normal's and the centre's parts summed (N, P)
+    sa = s * (Dh @ a.T) + Dua * (g @ b[:, :2].T)
+    gdg = 2.0 * (sa[:, :npar] + sa[:, npar:])
     if d_radii is not None:
         dr2 = 2.0 * radii * d_radii  # (P, N)
         dq -= (dr2 * u[:, 2] ** 2).T
@@ -229,24 +232,26 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
     ``least_squares`` reports it for this loss (rows times ``(1 + r^2 / f^2)^(-3/4)``, so that
     ``J^T J`` is the Gauss-Newton Hessian of the cost), or None when it does not converge.
     """
-    def cost(r):
-        return float(np.sum(np.sqrt(1.0 + (r / f_scale) ** 2) - 1.0))
+    def root(r):  # sqrt(1 + r^2 / f^2): the cost's terms are this minus 1, rho'(r^2) its inverse
+        return np.sqrt(1.0 + (r / f_scale) ** 2)
 
     def result(p, r, J):
         return p, r, J * ((1.0 + (r / f_scale) ** 2) ** -0.75)[:, None]
 
     p = np.zeros(len(x_scale))
     r, J = residuals(p)
-    c0 = cost(r)
+    w = root(r)
+    c0 = float(np.sum(w - 1.0))
     for _ in range(GN_MAX_ITERATIONS):
-        Jw = J / np.sqrt(1.0 + (r / f_scale) ** 2)[:, None]  # rows times rho'(r^2)
+        Jw = J / w[:, None]  # rows times rho'(r^2)
         try:
             step = -lapack.solve(Jw.T @ J, Jw.T @ r)
         except np.linalg.LinAlgError:
             return None
         for _ in range(6):
             r_new, J_new = residuals(p + step)
-            c_new = cost(r_new)
+            w_new = root(r_new)
+            c_new = float(np.sum(w_new - 1.0))
             if c_new <= c0:
                 break
             step = step / 2.0
@@ -254,7 +259,7 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
             return result(p, r, J)  # no step lowers the cost: at the minimum
         small_step = np.linalg.norm(step / x_scale) <= GN_TOL * (GN_TOL + np.linalg.norm(p / x_scale))
         small_fall = c0 - c_new <= GN_TOL * c_new
-        p, r, J, c0 = p + step, r_new, J_new, c_new
+        p, r, J, w, c0 = p + step, r_new, J_new, w_new, c_new
         if small_step or small_fall:
             return result(p, r, J)
     return None
@@ -310,7 +315,8 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         p = np.concatenate([np.zeros(first), q])
         nn = n0 + p[0] * e1 + p[1] * e2
         radii = [r * (1.0 + (p[5] if i == free else 0.0)) for i, (_, r) in enumerate(borders)]
-        return start.center + p[2:5] * z * 1e-3, nn / np.linalg.norm(nn), radii, np.linalg.norm(nn)
+        length = np.linalg.norm(nn)
+        return start.center + p[2:5] * z * 1e-3, nn / length, radii, length
 
     depths = [0.0] * len(borders) if depths is None else depths
     pts_all = np.concatenate([np.column_stack([pts, np.ones(len(pts))]) for pts, _ in borders])  # homogeneous
@@ -336,6 +342,8 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         parts = [_circles_sampson(c + t * n, n, r_all[at], K, pts_all[at], d_normal, d_c + t * d_normal,
                                   None if d_radii is None else d_radii[first:, at])
                  for t, at in planes]
+        if len(parts) == 1:  # one plane: its residuals and Jacobian as they are, not copied
+            return parts[0]
         return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
     sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][first:npar]),
