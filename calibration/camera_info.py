@@ -58,18 +58,22 @@ class CameraModel:
         z = pts[:, 2]
         inv_z = np.divide(1.0, z, out=np.ones_like(z), where=z != 0)
         x, y = pts[:, 0] * inv_z, pts[:, 1] * inv_z
-        coeffs = np.zeros(8)
-        coeffs[:self.dist.size] = self.dist  # plumb_bob's 5 or rational_polynomial's 8 (more: an error)
-        k1, k2, p1, p2, k3, k4, k5, k6 = coeffs.tolist()
+        coeffs = self.dist.tolist() + [0.0] * (8 - self.dist.size)  # plumb_bob's 5 or rational_polynomial's 8
+        k1, k2, p1, p2, k3, k4, k5, k6 = coeffs  # (more: an error)
         r2 = x * x + y * y
         r4 = r2 * r2
         r6 = r4 * r2
         a1 = 2 * x * y
         radial = 1 + k1 * r2 + k2 * r4 + k3 * r6
-        inv_den = 1.0 / (1 + k4 * r2 + k5 * r4 + k6 * r6)
+        xr, yr = x * radial, y * radial
+        if k4 or k5 or k6:  # else OpenCV's divisor is exactly 1 (for finite r2: rays within 1e154 of the axis)
+            inv_den = 1.0 / (1 + k4 * r2 + k5 * r4 + k6 * r6)
+            xr *= inv_den
+            yr *= inv_den
+        fx, cx, fy, cy = self.K[0, 0].item(), self.K[0, 2].item(), self.K[1, 1].item(), self.K[1, 2].item()
         px = np.empty((len(pts), 2))
-        px[:, 0] = (x * radial * inv_den + p1 * a1 + p2 * (r2 + 2 * x * x)) * self.K[0, 0] + self.K[0, 2]
-        px[:, 1] = (y * radial * inv_den + p1 * (r2 + 2 * y * y) + p2 * a1) * self.K[1, 1] + self.K[1, 2]
+        px[:, 0] = (xr + p1 * a1 + p2 * (r2 + 2 * x * x)) * fx + cx
+        px[:, 1] = (yr + p1 * (r2 + 2 * y * y) + p2 * a1) * fy + cy
         return px
 
     def undistort_pixels(self, px: np.ndarray) -> np.ndarray:
