@@ -147,7 +147,7 @@ def fit_geometric(pts: np.ndarray, start: Ellipse, iterations: int = 20, tol: fl
         for _ in range(8):
             gg = g2 * (1 + lam)
             H = H0 - (gJ.T / gg) @ gJ  # Schur complement of the diagonal phi block
-            H[np.diag_indices(5)] *= 1 + lam
+            H.flat[::6] *= 1 + lam  # the diagonal
             try:
                 dp = -lapack.solve(H, b0 - gJ.T @ (gr / gg))
             except np.linalg.LinAlgError:

@@ -79,11 +79,12 @@ def windows_inside(base: np.ndarray, normal: np.ndarray, lo: float, hi: float, s
     ``base`` (K, 2) px, lie inside an image of ``shape`` (with the 1 px bilinear sampling needs):
     (K,) bool."""
     h, w = shape
-    ok = np.ones(len(base), dtype=bool)
-    for end in (lo, hi):
-        x, y = base[:, 0] + normal[:, 0] * end, base[:, 1] + normal[:, 1] * end
-        ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
-    return ok
+    ends = np.array([lo, hi])
+    x = np.multiply.outer(normal[:, 0], ends)  # (K, 2): both ends at once
+    x += base[:, 0, None]
+    y = np.multiply.outer(normal[:, 1], ends)
+    y += base[:, 1, None]
+    return ((x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)).all(axis=1)
 
 
 def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, half_width: float,
@@ -153,9 +154,9 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
     ref = median(peak)
     if noise is None:
         noise = noise_level(deriv)
-    good = (peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
-    k, base, normal, d, peak = k[good], base[good], normal[good], d[good], peak[good]
-    s = subpixel_offsets(d, np.arange(len(k)), k, offsets)
+    good = np.flatnonzero((peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1))
+    k, base, normal, peak = k[good], base[good], normal[good], peak[good]
+    s = subpixel_offsets(d, good, k, offsets)  # the kept profiles' rows of d, not copied out
     return base + normal * s[:, None], polarity * median(peak) if len(peak) else 0.0, noise
 
 
