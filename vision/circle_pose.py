@@ -21,6 +21,7 @@ import numpy as np
 
 from vision import lapack
 from vision.ellipse import Ellipse, conic_from_ellipse, conic_matrix, unit_circle
+from vision.fits import row_dots
 
 
 @dataclass(frozen=True)
@@ -172,7 +173,7 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
     minus_r2 = -(radii * radii)  # D = diag(1, 1, -r^2) per point, applied by scaling the last column
     Du = u.copy()
     Du[:, 2] *= minus_r2
-    q = (Du * u).sum(axis=1)
+    q = row_dots(Du, u)
     g = 2.0 * (Du @ Hi[:, :2])
     norm_g = np.maximum(np.hypot(g[:, 0], g[:, 1]), 1e-12)
     res = q / norm_g

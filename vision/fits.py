@@ -305,6 +305,14 @@ def _neighbours(flat: np.ndarray, lo: int) -> tuple[np.floating, np.floating]:
     return part[lo], part[lo + 1:].min()
 
 
+def row_dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products (N,) of the rows of ``a`` and ``b`` (N, 3): ``(a * b).sum(axis=1)``'s values to the
+    last bit (NumPy adds a row's three products in order), without its reduction over a short axis (some
+    three times the cost of the two additions)."""
+    p = a * b
+    return p[:, 0] + p[:, 1] + p[:, 2]
+
+
 def row_medians(x: np.ndarray) -> np.ndarray:
     """Medians (K,) of the rows of the finite 2-D array ``x`` (K, M): :func:`numpy.median`'s values
     along ``axis=1``, from a sort of the rows (for short rows faster than its partition)."""

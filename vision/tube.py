@@ -20,7 +20,7 @@ import numpy as np
 
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, ring_points
-from vision.fits import median
+from vision.fits import median, row_dots
 
 RADII = np.linspace(0.80, 0.985, 8)  # of the inner radius, front-face sample rings
 ANGLES = 120
@@ -50,14 +50,14 @@ def wall_depth(pose: CirclePose, inner_radius: float, pts: np.ndarray) -> np.nda
     """Depth (m, along the axis) at which the camera ray through front-face points ``pts`` (N, 3)
     meets the tube wall of ``inner_radius``; inf when it does not (it leaves the tube's side)."""
     n = pose.normal
-    d = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    d = pts / np.sqrt(row_dots(pts, pts))[:, None]
     q = pts - pose.center
     qr = q - np.outer(q @ n, n)
     dn = d @ n
     dr = d - np.outer(dn, n)
-    a = (dr * dr).sum(axis=1)
-    b = 2.0 * (qr * dr).sum(axis=1)
-    c = (qr * qr).sum(axis=1) - inner_radius ** 2
+    a = row_dots(dr, dr)
+    b = 2.0 * row_dots(qr, dr)
+    c = row_dots(qr, qr) - inner_radius ** 2
     disc = b * b - 4 * a * c
     s = (-b + np.sqrt(np.maximum(disc, 0.0))) / np.maximum(2 * a, 1e-15)
     z = s * dn

@@ -34,6 +34,13 @@ def test_conic_round_trip(e):
     assert sampson_distance(conic_from_ellipse(e), pts).max() < 1e-6 * e.axes_px[0]
 
 
+def test_row_dots_are_numpys_row_sums_of_the_products_to_the_last_bit():
+    rng = np.random.default_rng(11)
+    for n in (1, 7, 130, 1200):
+        a, b = (rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-4, 4, (n, 3)) for _ in range(2))
+        assert np.array_equal(fits.row_dots(a, b), (a * b).sum(axis=1))
+
+
 def test_a_conic_whose_centre_overflows_is_no_ellipse():
     # A = C = 1e-160, B = 0: the discriminant is subnormal and the centre some 5e159 px out, whose square
     # overflows; NumPy's scalars made the conic's value there infinite, which gives no ellipse either
