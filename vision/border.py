@@ -138,6 +138,14 @@ def _ring_samples(image: np.ndarray, pose: CirclePose, radii: np.ndarray, camera
     return vals.reshape(len(radii), n)
 
 
+def median_of_three(rows: np.ndarray) -> np.ndarray:
+    """``numpy.median(rows, axis=0)`` of ``rows`` (3, n): each column's middle value, NaN where any of its
+    three is NaN (a ring sample outside the image), by four element-wise minima and maxima (a fraction of
+    numpy.median's cost on a few hundred columns)."""
+    a, b, c = rows
+    return np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+
+
 def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
                     ratio: float, thickness: float, strong: bool = False) -> tuple[float | None, bool]:
     """Share of the hole samples looking deep into the tube that are dark (see :func:`hole_reason`; None:
@@ -152,7 +160,7 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     n = hole.shape[1]
     pts = ring_points(pose, hole_radii, n)
     deep = (wall_depth(pose, ri, pts) > min(DEEP_M, thickness)).reshape(hole.shape)
-    a = np.median(annulus, axis=0)  # per angle (NaN outside the image)
+    a = median_of_three(annulus)  # per angle (NaN outside the image)
     ok = np.isfinite(a)
     if ok.sum() < n // 4:
         return None, False
@@ -308,8 +316,8 @@ def annulus_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     """
     ri = ratio * outer_radius
     gap = outer_radius - ri
-    per_angle = np.median(_ring_samples(image, pose, ri + gap * np.array([0.35, 0.5, 0.65]), camera), axis=0)
-    outside = np.median(_ring_samples(image, pose, OUTSIDE_RINGS * outer_radius, camera), axis=0)
+    per_angle = median_of_three(_ring_samples(image, pose, ri + gap * np.array([0.35, 0.5, 0.65]), camera))
+    outside = median_of_three(_ring_samples(image, pose, OUTSIDE_RINGS * outer_radius, camera))
     seen = np.isfinite(per_angle)
     if seen.sum() < 45:
         return "too little of the core's annulus in the image"

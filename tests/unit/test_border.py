@@ -303,3 +303,13 @@ def test_a_strong_core_whose_holes_deep_side_a_dark_post_covers_is_told_by_its_w
     assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1, strong=True, residual_px=0.4)
     assert "hole" in hole_reason(post, MODEL, right, RO, RATIO, 0.1, residual_px=0.05)
     assert "hole" in hole_reason(post, MODEL, right, RO / RATIO, RATIO, 0.1, strong=True, residual_px=0.05)
+
+
+def test_median_of_three_is_numpys_median_of_each_column_nan_where_one_is():
+    from vision.border import median_of_three
+
+    rng = np.random.default_rng(2)
+    rows = rng.integers(0, 6, (3, 500)).astype(float)  # ties too
+    rows[rng.random((3, 500)) < 0.05] = np.nan
+    assert np.array_equal(median_of_three(rows), np.median(rows, axis=0), equal_nan=True)
+    assert np.isnan(median_of_three(rows)).sum() == np.isnan(rows).any(axis=0).sum() > 0
