@@ -201,8 +201,11 @@ def _circles_sampson(center: np.ndarray, normal: np.ndarray, radii: np.ndarray, 
         dr2 = 2.0 * radii * d_radii  # (P, N)
         dq -= (dr2 * u[:, 2] ** 2).T
         gdg -= (2.0 * dr2 * (u[:, 2] * (g @ Hi[2, :2]))).T
-    J = dq / norm_g[:, None] - res[:, None] * gdg / norm_g[:, None] ** 2
-    return res, J
+    gdg *= res[:, None]
+    gdg /= (norm_g * norm_g)[:, None]
+    dq /= norm_g[:, None]
+    dq -= gdg  # the Jacobian: dq / |g| - q dg / |g|^3, in place
+    return res, dq
 
 
 def circle_distances(points_ideal: np.ndarray, K: np.ndarray, pose: CirclePose, radius: float,
@@ -319,12 +322,13 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         length = np.linalg.norm(nn)
         return start.center + p[2:5] * z * 1e-3, nn / length, radii, length
 
-    depths = [0.0] * len(borders) if depths is None else depths
     pts_all = np.concatenate([np.column_stack([pts, np.ones(len(pts))]) for pts, _ in borders])  # homogeneous
     owner = np.repeat(np.arange(len(borders)), [len(pts) for pts, _ in borders])
-    depth = np.repeat(np.asarray(depths, dtype=float), [len(pts) for pts, _ in borders])
-    levels = np.unique(depth)  # each plane's points (all of them, uncopied, when there is one plane)
-    planes = [(levels[0], slice(None))] if len(levels) == 1 else [(t, depth == t) for t in levels]
+    planes = [(0.0, slice(None))]  # each plane's points (all of them, uncopied, when there is one plane)
+    if depths is not None:
+        depth = np.repeat(np.asarray(depths, dtype=float), [len(pts) for pts, _ in borders])
+        levels = np.unique(depth)
+        planes = [(levels[0], slice(None))] if len(levels) == 1 else [(t, depth == t) for t in levels]
     d_center = np.zeros((npar, 3))
     d_center[2:5] = np.eye(3) * z * 1e-3
     d_radii = None

@@ -14,6 +14,8 @@ radius (the conditioning the fits need) and return the conic in the original pix
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vision import lapack
@@ -26,8 +28,9 @@ def _normalise(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     m = np.add.reduce(pts, axis=0) / n  # pts.mean(axis=0), without its overhead
     d = pts - m
     dd = d * d
-    s = float(np.sqrt(np.add.reduce(dd[:, 0] + dd[:, 1]) / n)) or 1.0
-    return d / s, m, s
+    s = math.sqrt(float(np.add.reduce(dd[:, 0] + dd[:, 1])) / n) or 1.0
+    d /= s
+    return d, m, s
 
 
 _CONIC_INDEX = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])  # conic vector -> symmetric matrix entries
