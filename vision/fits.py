@@ -14,6 +14,8 @@ radius (the conditioning the fits need) and return the conic in the original pix
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from vision import lapack
@@ -26,8 +28,9 @@ def _normalise(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     m = np.add.reduce(pts, axis=0) / n  # pts.mean(axis=0), without its overhead
     d = pts - m
     dd = d * d
-    s = float(np.sqrt(np.add.reduce(dd[:, 0] + dd[:, 1]) / n)) or 1.0
-    return d / s, m, s
+    s = math.sqrt(float(np.add.reduce(dd[:, 0] + dd[:, 1])) / n) or 1.0
+    d /= s
+    return d, m, s
 
 
 _CONIC_INDEX = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])  # conic vector -> symmetric matrix entries
@@ -147,7 +150,7 @@ def fit_geometric(pts: np.ndarray, start: Ellipse, iterations: int = 20, tol: fl
         for _ in range(8):
             gg = g2 * (1 + lam)
             H = H0 - (gJ.T / gg) @ gJ  # Schur complement of the diagonal phi block
-            H[np.diag_indices(5)] *= 1 + lam
+            H.flat[::6] *= 1 + lam  # the diagonal
             try:
                 dp = -lapack.solve(H, b0 - gJ.T @ (gr / gg))
             except np.linalg.LinAlgError:
@@ -201,10 +204,11 @@ def _closest_phi(p: np.ndarray, phi: np.ndarray, pts: np.ndarray, steps: int = 4
     c, s = np.cos(th), np.sin(th)
     d = pts - [cx, cy]
     x, y = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    ab, xa, yb = a * a - b * b, x * a, y * b  # the products every step takes first
     for _ in range(steps):
         cp, sp = np.cos(phi), np.sin(phi)
-        f = (a * a - b * b) * sp * cp - x * a * sp + y * b * cp
-        df = (a * a - b * b) * (cp * cp - sp * sp) - x * a * cp - y * b * sp
+        f = ab * sp * cp - xa * sp + yb * cp
+        df = ab * (cp * cp - sp * sp) - xa * cp - yb * sp
         phi = phi - f / np.where(np.abs(df) > 1e-12, df, 1e-12)
     return phi
 
@@ -302,6 +306,14 @@ def _neighbours(flat: np.ndarray, lo: int) -> tuple[np.floating, np.floating]:
                 flat, lo = flat[flat >= bound], lo - below
     part = np.partition(flat, lo)
     return part[lo], part[lo + 1:].min()
+
+
+def row_dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products (N,) of the rows of ``a`` and ``b`` (N, 3): ``(a * b).sum(axis=1)``'s values to the
+    last bit (NumPy adds a row's three products in order), without its reduction over a short axis (some
+    three times the cost of the two additions)."""
+    p = a * b
+    return p[:, 0] + p[:, 1] + p[:, 2]
 
 
 def row_medians(x: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ quality.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -49,8 +50,6 @@ class Refined:
         Median edge step along the normals, grey levels per px (signed: > 0 brighter outside).
     points_ideal : ndarray (N, 2)
         The inlier undistorted edge points.
-    cov : ndarray (5, 5) or None
-        Covariance of the ideal fit's ``(cx, cy, a, b, theta)``.
     """
 
     image: Ellipse
@@ -59,7 +58,12 @@ class Refined:
     support: float
     contrast: float
     points_ideal: np.ndarray
-    cov: np.ndarray | None
+
+    @functools.cached_property
+    def cov(self) -> np.ndarray | None:
+        """Covariance (5, 5) of the ideal fit's ``(cx, cy, a, b, theta)`` (:func:`vision.fits.geometric_covariance`),
+        made on first use: only a near-frontal pose's spread takes it (some 0.3 ms a border)."""
+        return geometric_covariance(self.points_ideal, self.ideal)
 
 
 def edge_profiles(image: np.ndarray, ellipse: Ellipse, half_width: float, n: int = NORMALS
@@ -75,11 +79,12 @@ def windows_inside(base: np.ndarray, normal: np.ndarray, lo: float, hi: float, s
     ``base`` (K, 2) px, lie inside an image of ``shape`` (with the 1 px bilinear sampling needs):
     (K,) bool."""
     h, w = shape
-    ok = np.ones(len(base), dtype=bool)
-    for end in (lo, hi):
-        x, y = base[:, 0] + normal[:, 0] * end, base[:, 1] + normal[:, 1] * end
-        ok &= (x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)
-    return ok
+    ends = np.array([lo, hi])
+    x = np.multiply.outer(normal[:, 0], ends)  # (K, 2): both ends at once
+    x += base[:, 0, None]
+    y = np.multiply.outer(normal[:, 1], ends)
+    y += base[:, 1, None]
+    return ((x >= 1) & (x <= w - 2) & (y >= 1) & (y <= h - 2)).all(axis=1)
 
 
 def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, half_width: float,
@@ -109,12 +114,16 @@ def normal_profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray, hal
     my += base[:, 1, None]
     prof = cv2.remap(image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
     prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=sigma_px / STEP_PX, sigmaY=1e-3)
-    # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64
-    deriv = np.empty(prof.shape)
-    np.subtract(prof[:, 2:], prof[:, :-2], out=deriv[:, 1:-1], dtype=np.float64)
-    deriv[:, 1:-1] /= 2.0 * STEP_PX
+    # numpy.gradient's central differences, one-sided at the ends, of the profiles taken as float64: over
+    # the profiles laid end to end (contiguous, some three times faster than row by row), the differences
+    # across two profiles' ends then replaced by each profile's one-sided ones
+    flat = prof.astype(np.float64).ravel()
+    deriv = np.empty(flat.size)
+    np.subtract(flat[2:], flat[:-2], out=deriv[1:-1])
+    np.divide(deriv[1:-1], 2.0 * STEP_PX, out=deriv[1:-1])
+    deriv, prof = deriv.reshape(prof.shape), flat.reshape(prof.shape)
     for end, (a, b) in ((0, (1, 0)), (-1, (-1, -2))):
-        np.subtract(prof[:, a], prof[:, b], out=deriv[:, end], dtype=np.float64)
+        np.subtract(prof[:, a], prof[:, b], out=deriv[:, end])
         deriv[:, end] /= STEP_PX
     return base, normal, offsets, deriv
 
@@ -145,9 +154,9 @@ def _edge_points(image: np.ndarray, ellipse: Ellipse, half_width: float, polarit
     ref = median(peak)
     if noise is None:
         noise = noise_level(deriv)
-    good = (peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1)
-    k, base, normal, d, peak = k[good], base[good], normal[good], d[good], peak[good]
-    s = subpixel_offsets(d, np.arange(len(k)), k, offsets)
+    good = np.flatnonzero((peak > max(0.35 * ref, NOISE_SIGMAS * noise, 1.0)) & (k > 0) & (k < offsets.size - 1))
+    k, base, normal, peak = k[good], base[good], normal[good], peak[good]
+    s = subpixel_offsets(d, good, k, offsets)  # the kept profiles' rows of d, not copied out
     return base + normal * s[:, None], polarity * median(peak) if len(peak) else 0.0, noise
 
 
@@ -247,4 +256,4 @@ def refined_from_points(e: Ellipse, pts: np.ndarray, contrast: float, camera: Ca
         return None
     ideal, rms = geo
     return Refined(image=e, ideal=ideal, residual_px=rms, support=len(ideal_pts) / NORMALS,
-                   contrast=contrast, points_ideal=ideal_pts, cov=geometric_covariance(ideal_pts, ideal))
+                   contrast=contrast, points_ideal=ideal_pts)
