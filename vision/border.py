@@ -216,7 +216,8 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
 
 
 def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
-                   lo: float | None, hi: float | None, winding_seen: bool = False) -> str | None:
+                   lo: float | None, hi: float | None, winding_seen: bool = False,
+                   one_occluder: bool = False) -> str | None:
     """Why the winding round the core does not look like this reel type's, or None.
 
     The darker fifth of a band of winding just outside the core (1.15 to 1.35 outer radii) over
@@ -228,7 +229,10 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     holds, but ``hi`` cannot be shown to hold (an over-exposed paper winding over an envelope's
     limit measures as low as 1.18). With ``winding_seen`` the angles where the band does not look
     like the winding (:func:`vision.tube.face_seen` of its per-angle median: an occluder as bright
-    as the face, or a dark one over the winding alone) are left out of both too.
+    as the face, or a dark one over the winding alone) are left out of both too. With
+    ``one_occluder``, where ``lo`` fails only because one dark occluder lies over the band alone (a
+    post, a strap or its shadow beside the core: :func:`winding_occluder`), ``lo`` is checked on the
+    angles clear of it (``hi`` still on all).
     """
     if lo is None and hi is None:
         return None
@@ -242,16 +246,62 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     clear = seen & (per_angle >= COVERED * (np.nanmedian(per_angle) if seen.any() else np.inf))
     if winding_seen:
         clear &= face_seen(np.median(winding, axis=0))
-    annulus, winding = annulus[:, clear], winding[:, clear]
-    if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
+    r, dark_fifth, face = _winding_ratio(annulus[:, clear], winding[:, clear])
+    if r is None:
         return "too little of the winding in the image to tell the reel type"
-    dark_fifth, face = float(np.nanpercentile(winding, 20)), float(np.nanmedian(annulus))
-    r = dark_fifth / max(face, 1.0)
     clipped = dark_fifth >= SATURATED
-    if (lo is not None and r < lo and not (clipped and face < SATURATED)) or (hi is not None and (r > hi or clipped)):
+    r_lo = r
+    if one_occluder and lo is not None and r < lo:
+        occluded = winding_occluder(np.median(winding, axis=0), clear)
+        if occluded is not None:
+            r_clear = _winding_ratio(annulus[:, clear & ~occluded], winding[:, clear & ~occluded])[0]
+            r_lo = r if r_clear is None else r_clear
+    if (lo is not None and r_lo < lo and not (clipped and face < SATURATED)) or (hi is not None and (r > hi or clipped)):
         bound = "at least " if clipped else ""
         return f"the winding does not look like this reel type's (brightness ratio {bound}{r:.2f})"
     return None
+
+
+def _winding_ratio(annulus: np.ndarray, winding: np.ndarray) -> tuple[float | None, float, float]:
+    """The winding's darker fifth over the annulus's median (None: fewer than 90 samples of either in
+    the image), that darker fifth and that median (grey levels), from ``annulus`` and ``winding``
+    samples (k, n) (NaN outside the image)."""
+    if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
+        return None, np.nan, np.nan
+    dark_fifth, face = float(np.nanpercentile(winding, 20)), float(np.nanmedian(annulus))
+    return dark_fifth / max(face, 1.0), dark_fifth, face
+
+
+MAX_OCCLUDED_WINDING = 1 / 3  # of the band's angles one occluder may cover: a post, a strap or a shadow over
+                              # the band alone covers 0.22-0.27 of them (paper 2026/0, 11/252, 14/288, 19/276)
+
+
+def winding_occluder(band: np.ndarray, clear: np.ndarray) -> np.ndarray | None:
+    """Which angles one dark occluder covers on an otherwise evenly lit winding, or None when the band
+    is not that.
+
+    ``band`` (n,) is the winding band's per-angle brightness (NaN outside the image) and ``clear``
+    (n,) the angles to judge (those whose annulus is not covered). Of the clear angles in the image,
+    those darker than :data:`vision.tube.FACE_BAND` below their median are the occluder's: they must
+    form one run of neighbouring angles (the angles wrap round) over at most
+    :data:`MAX_OCCLUDED_WINDING` of them, and no angle may be brighter than that band above the
+    median (an even paper winding). An envelope's film is streaky: bright highlights between dark
+    sectors, several of each (at their true poses over 13 benchmark sets, every envelope view the
+    winding's ratio refuses has at least 14 of 180 angles that bright, but one with seven dark runs).
+
+    Returns
+    -------
+    ndarray (n,) bool or None
+    """
+    ok = clear & np.isfinite(band)
+    if not ok.any():
+        return None
+    mid = median(band[ok])
+    dark = ok & (band < (1.0 - FACE_BAND) * mid)
+    if np.any(ok & (band > (1.0 + FACE_BAND) * mid)) or not dark.any() or dark.sum() > MAX_OCCLUDED_WINDING * ok.sum():
+        return None
+    d = np.roll(dark, -int(np.argmin(dark)))  # starting at an angle off the occluder
+    return dark if int(np.sum(d[1:] & ~d[:-1])) == 1 else None  # the runs' starts
 
 
 COVERED = 0.6  # an angle whose annulus is below this share of the annulus's median is covered (winding check;

@@ -407,7 +407,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = annulus_reason(image_f, camera, pose, outer_r, ratio, max_off, covered)
     if why:
         return None, why, faint_fit
-    why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max)
+    why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max,
+                         one_occluder=True)
     if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
         return None, why, None
     if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length

@@ -5,8 +5,9 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.border import (COVERED_STRONG, _ring_samples, annulus_reason, border_evidence, covered_angles,
-                           dark_hole_share, hole_reason, partner_ellipse, winding_reason)
+from vision.border import (COVERED_STRONG, MAX_OCCLUDED_WINDING, _ring_samples, annulus_reason, border_evidence,
+                           covered_angles, dark_hole_share, hole_reason, partner_ellipse, winding_occluder,
+                           winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -117,6 +118,55 @@ def test_a_strap_across_the_core_does_not_hide_the_winding(core):
     assert winding_reason(strapped, MODEL, right, RO, RATIO, 1.2, None) is None
     film = _strapped(draw_core(truth, np.random.default_rng(7), levels=(12, 90, 80)), truth).astype(np.float32)
     assert "reel type" in winding_reason(film, MODEL, right, RO, RATIO, 1.2, None)
+
+
+def _shadowed(image, truth, offset=1.0, level=20.0):
+    """``image`` darkened to ``level`` beyond a line in the core's plane ``offset`` outer radii from its
+    centre: a shadow or a post beside the core over the winding band alone, clear of the annulus."""
+    x, y = truth.rotation[:, 0], truth.rotation[:, 1]
+    c = truth.translation
+    corners = [c + RO * (offset * x + t * y) for t in (-3.0, 3.0)] + [c + RO * (3.0 * x + t * y) for t in (3.0, -3.0)]
+    out = image.copy()
+    cv2.fillPoly(out, [np.round(MODEL.project(np.array(corners))).astype(np.int32)], level)
+    return out
+
+
+def test_one_occluder_over_the_winding_alone_is_left_out_of_the_reel_type_check(core):
+    """A shadow over about a quarter of the winding band beside the core (not over the annulus) makes the
+    band's darker fifth dark: the plain check refuses the paper-like winding; with ``one_occluder`` its
+    angles are left out and it passes, while a film-like winding under the same shadow is still refused."""
+    truth, image = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    shadowed = _shadowed(image, truth)
+    assert "reel type" in winding_reason(shadowed, MODEL, right, RO, RATIO, 1.2, None)
+    assert winding_reason(shadowed, MODEL, right, RO, RATIO, 1.2, None, one_occluder=True) is None
+    film = _shadowed(draw_core(truth, np.random.default_rng(7), levels=(12, 90, 80)).astype(np.float32), truth)
+    assert "reel type" in winding_reason(film, MODEL, right, RO, RATIO, 1.2, None, one_occluder=True)
+
+
+def test_the_winding_occluder_is_one_dark_run_on_an_even_winding():
+    """One dark run (here across the angles' wrap) on an even band is the occluder; two runs, a run over
+    :data:`MAX_OCCLUDED_WINDING` of the angles or a highlight (an envelope film's streaks) are not."""
+    rng = np.random.default_rng(3)
+    band = 110.0 + rng.normal(0.0, 3.0, 180)
+    clear = np.ones(180, bool)
+    one = band.copy()
+    one[list(range(170, 180)) + list(range(0, 25))] = 40.0
+    mask = winding_occluder(one, clear)
+    assert mask is not None and mask.sum() == 35 and mask[0] and mask[179] and not mask[100]
+    two = one.copy()
+    two[90:100] = 40.0
+    assert winding_occluder(two, clear) is None
+    wide = band.copy()
+    wide[: int(MAX_OCCLUDED_WINDING * 180) + 2] = 40.0
+    assert winding_occluder(wide, clear) is None
+    streak = one.copy()
+    streak[120] = 150.0  # over 1.2 x the median
+    assert winding_occluder(streak, clear) is None
+    assert winding_occluder(band, clear) is None  # no occluder at all
+    unclear = clear.copy()
+    unclear[90:100] = False  # where the annulus is covered the band is not judged: a dark run there is no second one
+    assert winding_occluder(two, unclear) is not None
 
 
 def test_the_annulus_is_even_only_where_the_pose_puts_it_right(core):
