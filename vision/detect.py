@@ -440,16 +440,20 @@ def _on_outer_axis(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, 
     11's), so the centre is both borders' fit on that axis. The gate sees no less spread than the two
     borders' fit's (this fit's axis spread is 0). ``fit`` when this fit fails.
     """
-    placed = fit_concentric(borders, K, CirclePose(fit.pose.center, outer_axis), fit_normal=False)
+    placed = _on_axis(borders, K, CirclePose(fit.pose.center, outer_axis), fit.spread)
+    return (fit.pose, fit.spread) if placed is None else (placed.pose, placed.spread)
+
+
+def _on_axis(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start: CirclePose, axis_spread: PoseSpread,
+             free: int | None = None) -> ConcentricFit | None:
+    """``borders`` fitted on the axis of ``start`` held (:func:`vision.circle_pose.fit_concentric` with
+    ``fit_normal=False``: the centre, and the ``free`` border's radius), its spread each part the larger of
+    this fit's and ``axis_spread`` (that of the fit that gave the axis: a pose fitted with its axis held,
+    spread 0 there, is no surer than it); None when the fit fails."""
+    placed = fit_concentric(borders, K, start, free=free, fit_normal=False)
     if placed is None:
-        return fit.pose, fit.spread
-    return placed.pose, _larger_spread(placed.spread, fit.spread)
-
-
-def _larger_spread(a: PoseSpread, b: PoseSpread) -> PoseSpread:
-    """Each part of the spread the larger of ``a``'s and ``b``'s: a pose fitted with its axis held (spread 0
-    there) is no surer than the fit that gave the axis."""
-    return PoseSpread(*map(max, astuple(a), astuple(b)))
+        return None
+    return replace(placed, spread=PoseSpread(*map(max, astuple(placed.spread), astuple(axis_spread))))
 
 
 def _far_told_reason(image_f: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
@@ -608,12 +612,10 @@ def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe
     if pinned is None:
         return fit, "", None
     borders = [(ref_o.points_ideal, outer_r), (inner_pts, ratio * outer_r)]
-    placed = fit_concentric(borders, camera.K, CirclePose(fit.pose.center, pinned.pose.normal), free=0,
-                            fit_normal=False)
+    placed = _on_axis(borders, camera.K, CirclePose(fit.pose.center, pinned.pose.normal), pinned.spread, free=0)
     if placed is None or placed.rms_px > recipe.max_residual_px:
         return fit, "the two borders do not fit the axis the tube's far rim pins", None
-    spread = _larger_spread(placed.spread, pinned.spread)
-    return ConcentricFit(placed.pose, placed.rms_px, spread, placed.radii), "", None
+    return placed, "", None
 
 
 def _pinned_by_far_rim(inner_pts: np.ndarray, camera: CameraModel, recipe: Recipe, image_f: np.ndarray,

@@ -2,11 +2,7 @@
 
 import pytest
 
-from bench import metrics
-from vision.detect import detect_core
-from vision.recipes import builtin_recipe
-
-from test_more_passes import MODEL, _bench_view  # the benchmark's rendered views
+from test_more_passes import _bench_outcome  # the benchmark's rendered views
 
 pytestmark = pytest.mark.integration
 
@@ -15,15 +11,13 @@ pytestmark = pytest.mark.integration
 # hole's winding check refused them (no dark hole inside the inner border, dark at 0-1 % of the angles)
 @pytest.mark.parametrize("seed, index", [(11, 88), (11, 256), (14, 85)])
 def test_a_tag_core_whose_holes_deep_side_a_post_covers_is_found_right(seed, index):
-    image, truth, hint = _bench_view(index, seed, "tags")
-    det = detect_core(image, builtin_recipe("tags"), MODEL, hint)
+    det, outcome = _bench_outcome(index, seed, "tags")
     assert det.found, det.reason
-    assert metrics.classify(True, metrics.pose_errors(truth, det.reel2cam)) == "success"
+    assert outcome == "success"
 
 
 def test_a_blurred_arc_under_a_post_is_not_taken_for_the_border():
     # benchmark set 8, view 172 (dark, blurred): a post over the hole's deep side, the outer border's fit 0.38 px
     # off a blurred arc puts the axis 1.9 deg off; without the residual limit the winding alone accepted it
-    image, truth, hint = _bench_view(172, 8, "tags")
-    det = detect_core(image, builtin_recipe("tags"), MODEL, hint)
+    det, _ = _bench_outcome(172, 8, "tags")
     assert not det.found

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from bench import metrics
 from bench.views import make_view, occluders_for
 from fakes.camera import true_camera_model
 from fakes.render import render
@@ -22,6 +23,14 @@ def _bench_view(index: int, seed: int = 2026, kind: str = "envelope"):
                    exposure=args["exposure"], blur_px=args["blur_px"], motion_blur_px=args["motion_blur_px"],
                    noise=args["noise"], occluders=[o for s in args["occluder_seeds"] for o in occluders_for(s, MODEL)])
     return image, se3_from_ur(meta["reel2cam"]), np.asarray(meta["axis_hint"])
+
+
+def _bench_outcome(index: int, seed: int, kind: str):
+    """:func:`vision.detect.detect_core` on :func:`_bench_view`'s view with ``kind``'s built-in recipe: the
+    Detection and its outcome (:func:`bench.metrics.classify`; None when nothing was found)."""
+    image, truth, hint = _bench_view(index, seed, kind)
+    det = detect_core(image, builtin_recipe(kind), MODEL, hint)
+    return det, (metrics.classify(True, metrics.pose_errors(truth, det.reel2cam)) if det.found else None)
 
 
 @pytest.mark.parametrize("seed, index", [(8, 110), (11, 89)])

@@ -3,11 +3,10 @@ over the winding alone): told by the winding clear of it, while envelope film is
 
 import pytest
 
-from bench import metrics
 from vision.detect import detect_core
 from vision.recipes import builtin_recipe
 
-from test_more_passes import MODEL, _bench_view  # the benchmark's rendered views
+from test_more_passes import MODEL, _bench_outcome, _bench_view  # the benchmark's rendered views
 
 pytestmark = pytest.mark.integration
 
@@ -16,10 +15,9 @@ pytestmark = pytest.mark.integration
 # main before the occluder was left out refused them (the winding's brightness ratio 0.30, 0.92)
 @pytest.mark.parametrize("seed, index", [(14, 288), (19, 276)])
 def test_a_paper_core_whose_winding_one_occluder_covers_is_found_right(seed, index):
-    image, truth, hint = _bench_view(index, seed, "paper")
-    det = detect_core(image, builtin_recipe("paper"), MODEL, hint)
+    det, outcome = _bench_outcome(index, seed, "paper")
     assert det.found, det.reason
-    assert metrics.classify(True, metrics.pose_errors(truth, det.reel2cam)) == "success"
+    assert outcome == "success"
 
 
 def test_an_envelope_film_with_dark_sectors_is_not_a_paper_reel():

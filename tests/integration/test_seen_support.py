@@ -2,11 +2,7 @@
 
 import pytest
 
-from bench import metrics
-from vision.detect import detect_core
-from vision.recipes import builtin_recipe
-
-from test_more_passes import MODEL, _bench_view  # the benchmark's rendered views
+from test_more_passes import _bench_outcome  # the benchmark's rendered views
 
 pytestmark = pytest.mark.integration
 
@@ -16,7 +12,6 @@ pytestmark = pytest.mark.integration
 # one core border refining: the outer one's 24 % below the partner's 30 %)
 @pytest.mark.parametrize("seed, index", [(11, 134), (17, 74), (16, 2)])
 def test_a_core_partly_out_of_frame_is_found_right(seed, index):
-    image, truth, hint = _bench_view(index, seed)
-    det = detect_core(image, builtin_recipe("envelope"), MODEL, hint)
+    det, outcome = _bench_outcome(index, seed, "envelope")
     assert det.found, det.reason
-    assert metrics.classify(True, metrics.pose_errors(truth, det.reel2cam)) == "success"
+    assert outcome == "success"
