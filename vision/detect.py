@@ -16,7 +16,8 @@ radius free, the inner one only where it is clear of the lit tube wall, beside t
 face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
 clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
 axis; seen nearly frontally, where only the far rim's search clear of the front border finds it, on
-the axis it pins) and gated: recipe ranges, fit (the edge support counted over the part of a border in
+the axis it pins) and gated: recipe ranges (for a faint outer border those of the outer border the pose puts in
+the image), fit (the edge support counted over the part of a border in
 the image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
 borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
 annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the tube's
@@ -245,6 +246,16 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     and as darker outside (:func:`_either_sign`), and the candidate is then weaker evidence, as one
     only the faint refinement settles.
 
+    The recipe's ranges (:func:`vision.gating.shape_reason`) are those of the outer border: the strong
+    one's refined ellipse, or the faint one's as the pose puts it in the image (the circle of the core's
+    radius projected). A faint outer border's own ellipse is loose where it shows on a short arc only (a
+    core partly out of frame, a dark view): its points lie on the border, and the two borders' fit holds
+    them with the radius free, but the conic through them was 241 px long for a border 371 px long (seed
+    13's view 131, out of frame) and 128 px for one 394 px (seed 15's view 281, dark) where the fits'
+    poses were 0.04-0.31 deg off. Over the envelope views of the 13 benchmark sets every other
+    candidate the two verdicts were made on got the same one (three other cores in view, 274-298 px,
+    refused by both).
+
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
     refinement settles: a faint border's pose from it must be confirmed by the far end.
@@ -384,7 +395,10 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         pose, spread = fit.pose, fit.spread
         if ref_o is not None and ref_i is not None and own_outer is not None:
             pose, spread = _on_outer_axis(borders, fit, own_outer.normal, camera.K)
-    outer_eq = main.image if main_border == "outer" else main.image.axes_scaled(1.0 / ratio)
+    outer_eq = (partner_ellipse(pose, outer_r, 1.0, camera) if recipe.both_borders else  # (see the docstring)
+                main.image if main_border == "outer" else main.image.axes_scaled(1.0 / ratio))
+    if outer_eq is None:
+        return None, "the pose puts the outer border behind the camera", faint_fit
     why = shape_reason(outer_eq, recipe) or axis_reason(pose.normal, hint, recipe)
     if why:
         return None, why, faint_fit
