@@ -253,7 +253,7 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     them with the radius free, but the conic through them was 241 px long for a border 371 px long (seed
     13's view 131, out of frame) and 128 px for one 394 px (seed 15's view 281, dark) where the fits'
     poses were 0.04-0.31 deg off. Over the envelope views of the 13 benchmark sets every other
-    candidate the two verdicts were made on got the same one (three other cores in view, 274-298 px,
+    candidate the two verdicts were made on got the same one (three other cores in view, 273-298 px,
     refused by both).
 
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
