@@ -30,10 +30,9 @@ BLUR_PX = 1.5         # the profiles' smoothing along the normal
 MIN_VISIBLE = 20      # far-rim points in view, for the check to tell
 
 
-def _visible_rims(poses: list[CirclePose], inner_radius: float, thickness: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def _rims(poses: list[CirclePose], inner_radius: float, thickness: float) -> np.ndarray:
     """Per pose: its far rim's points and, last, the rim's centre (P, :data:`POINTS` + 1, 3), m in the
-    camera frame, and which rim points show (P, :data:`POINTS`) bool."""
+    camera frame."""
     centre = np.array([p.center for p in poses])
     n = np.array([p.normal for p in poses])
     far = centre + thickness * n
@@ -41,29 +40,40 @@ def _visible_rims(poses: list[CirclePose], inner_radius: float, thickness: float
     x, y = np.array([b[0] for b in basis]), np.array([b[1] for b in basis])
     cos_t, sin_t = unit_circle(POINTS)
     ring = cos_t[None, :, None] * x[:, None, :] + sin_t[None, :, None] * y[:, None, :]
-    rim = far[:, None, :] + inner_radius * ring
+    return np.concatenate([far[:, None, :] + inner_radius * ring, far[:, None, :]], axis=1)
+
+
+def _visible(poses: list[CirclePose], rims: np.ndarray, inner_radius: float) -> np.ndarray:
+    """Which of each pose's far rim points ``rims`` (P, :data:`POINTS` + 1, 3) m (:func:`_rims`) show,
+    (P, :data:`POINTS`) bool."""
+    centre = np.array([p.center for p in poses])
+    n = np.array([p.normal for p in poses])
+    rim, far = rims[:, :POINTS], rims[:, POINTS]
     # seen through the front hole: the ray to the rim point crosses the front face inside the inner circle
     depth = np.einsum("pj,pj->p", centre, n)[:, None] / np.einsum("pij,pj->pi", rim, n)
     through = np.linalg.norm(rim * depth[..., None] - centre[:, None, :], axis=2) < inner_radius
     # on the wall's side facing the camera: the ray meets the wall there from inside the tube
     facing = np.einsum("pij,pij->pi", rim, rim - far[:, None, :]) > 0
-    return np.concatenate([rim, far[:, None, :]], axis=1), through & facing
+    return through & facing
 
 
 def _rim_normals(camera: CameraModel, poses: list[CirclePose], inner_radius: float, thickness: float,
-                 half_width: float, shape: tuple[int, int]
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per pose: its far rim's points (P, :data:`POINTS`, 2) px, their unit image directions towards
-    the wall (from the far rim's projected centre outwards, same shape), which of them show
-    (:func:`_visible_rims`) and which have their whole window of ``half_width`` px inside an image
-    of ``shape`` (P, :data:`POINTS`) bool each."""
-    rims, vis = _visible_rims(poses, inner_radius, thickness)
+                 half_width: float, shape: tuple[int, int], looked_at: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per pose: its far rim's points (P, :data:`POINTS`, 2) px; and of the first ``looked_at`` poses
+    (None: all; the others' points alone, as a derivative by the axis takes them) their unit image
+    directions towards the wall (from the far rim's projected centre outwards, (P', :data:`POINTS`, 2)),
+    which of them show (:func:`_visible`) and which have their whole window of ``half_width`` px inside an
+    image of ``shape`` ((P', :data:`POINTS`) bool each); last, the rims (:func:`_rims`)."""
+    rims = _rims(poses, inner_radius, thickness)
     px = camera.project(rims.reshape(-1, 3)).reshape(len(poses), POINTS + 1, 2)
     rim_px = px[:, :POINTS]
-    out = rim_px - px[:, POINTS:]
+    seen = slice(None) if looked_at is None else slice(looked_at)
+    vis = _visible(poses[seen], rims[seen], inner_radius)
+    out = rim_px[seen] - px[seen, POINTS:]
     out /= np.linalg.norm(out, axis=2, keepdims=True)
-    inside = windows_inside(rim_px.reshape(-1, 2), out.reshape(-1, 2), -half_width, half_width, shape)
-    return rim_px, out, vis, inside.reshape(vis.shape)
+    inside = windows_inside(rim_px[seen].reshape(-1, 2), out.reshape(-1, 2), -half_width, half_width, shape)
+    return rim_px, out, vis, inside.reshape(vis.shape), rims
 
 
 def _sampled_normals(camera: CameraModel, poses: list[CirclePose], inner_radius: float, thickness: float,
@@ -72,7 +82,7 @@ def _sampled_normals(camera: CameraModel, poses: list[CirclePose], inner_radius:
     which of them are sampled (P, :data:`POINTS`) bool: those that show with their whole window of
     :data:`HALF_WIDTH_PX` inside an image of ``shape``, of the poses whose far rim shows on at least
     :data:`MIN_VISIBLE` of them (none of the others')."""
-    rim_px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, HALF_WIDTH_PX, shape)
+    rim_px, out, vis, inside, _ = _rim_normals(camera, poses, inner_radius, thickness, HALF_WIDTH_PX, shape)
     shows = vis.sum(axis=1) >= MIN_VISIBLE
     vis &= inside
     vis &= (shows & (vis.sum(axis=1) >= MIN_VISIBLE))[:, None]
@@ -229,12 +239,18 @@ def front_gaps_px(camera: CameraModel, pose: CirclePose, inner_radius: float, th
     """Per far rim point of ``pose`` (:data:`POINTS`,): how far its image lies from the front inner border's,
     px, at the front border's point on the same radius of the face as where the ray to the rim point crosses
     the face (0 where the far rim passes under the front border, at the ends of its visible arc)."""
-    rims, _ = _visible_rims([pose], inner_radius, thickness)
-    rim = rims[0, :POINTS]
+    rim = _rims([pose], inner_radius, thickness)[0, :POINTS]
+    return _front_gaps(camera, pose, rim, camera.project(rim), inner_radius)
+
+
+def _front_gaps(camera: CameraModel, pose: CirclePose, rim: np.ndarray, rim_px: np.ndarray, inner_radius: float
+                ) -> np.ndarray:
+    """:func:`front_gaps_px` of the far rim points ``rim`` (:data:`POINTS`, 3) m of ``pose`` and their
+    images ``rim_px`` (:data:`POINTS`, 2) px."""
     crossing = rim * ((pose.center @ pose.normal) / (rim @ pose.normal))[:, None]
     radial = crossing - pose.center
     front = pose.center + inner_radius * radial / np.linalg.norm(radial, axis=1, keepdims=True)
-    return np.linalg.norm(camera.project(front) - camera.project(rim), axis=1)
+    return np.linalg.norm(camera.project(front) - rim_px, axis=1)
 
 
 def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
@@ -263,10 +279,10 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         e1, e2 = plane_basis(n)
         tilts = tilted_normals(n, np.full(2, TILT_STEP), np.array([0.0, np.pi / 2]))  # towards e1, e2
         poses = [CirclePose(pose.center, m) for m in (n, *tilts)]
-        px, out, vis, inside = _rim_normals(camera, poses, inner_radius, thickness, half, image.shape)
+        px, out, vis, inside, rims = _rim_normals(camera, poses, inner_radius, thickness, half, image.shape, 1)
         sel = vis[0] & inside[0]  # whole windows inside the image (as normal_profiles keeps them)
         if clear_of_front:
-            sel &= front_gaps_px(camera, poses[0], inner_radius, thickness) > half
+            sel &= _front_gaps(camera, poses[0], rims[0, :POINTS], px[0], inner_radius) > half
         if sel.sum() < RIM_MIN_POINTS:
             return None
         rim, out = px[0][sel], out[0][sel]

@@ -127,3 +127,25 @@ def test_shares_with_a_floor_are_the_plain_shares_at_or_above_it():
     floored = near_shares(img, MODEL, poses, RI, T, 0.6)
     assert any(s >= 0.6 for s in plain) and any(s < 0.6 for s in plain)  # both kinds in the test
     assert floored == [s if s >= 0.6 else None for s in plain]
+
+
+def test_the_search_s_first_pose_looked_at_alone_is_as_looked_at_with_its_tilts():
+    """``far_rim_points`` looks at its untilted pose's rim alone (directions, visibility, windows, gaps to the
+    front border) and takes only the points of the tilted ones: the same values, to the last bit, as when
+    every pose's are made at once."""
+    from vision.far_end import POINTS, _front_gaps, _rim_normals, front_gaps_px
+    rng = np.random.default_rng(12)
+    partly = 0
+    for _ in range(20):
+        pose = tilted(CirclePose(np.array([*rng.uniform(-0.1, 0.1, 2), rng.uniform(0.4, 0.9)]),
+                                 np.array([0.0, 0.0, 1.0])), np.deg2rad(rng.uniform(2.0, 40.0)), rng.uniform(0, 6.3))
+        poses = [pose] + [tilted(pose, np.deg2rad(0.2), a) for a in (0.0, np.pi / 2)]
+        every = _rim_normals(MODEL, poses, RI, T, 8.0, (MODEL.height, MODEL.width))
+        first = _rim_normals(MODEL, poses, RI, T, 8.0, (MODEL.height, MODEL.width), 1)
+        assert np.array_equal(every[0], first[0]) and np.array_equal(every[4], first[4])  # every pose's points
+        for e, f in zip(every[1:4], first[1:4]):
+            assert len(f) == 1 and np.array_equal(e[:1], f)
+        partly += every[2][0].any() and not every[2][0].all()
+        gaps = _front_gaps(MODEL, pose, first[4][0, :POINTS], first[0][0], RI)
+        assert np.array_equal(gaps, front_gaps_px(MODEL, pose, RI, T))
+    assert partly >= 10  # most of the poses show part of their far rim
