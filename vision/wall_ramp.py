@@ -14,6 +14,8 @@ the border is the model's step (within 0.5 px of the true border on those views)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 from scipy.special import ndtr
@@ -60,6 +62,28 @@ def _designs() -> tuple[np.ndarray, np.ndarray]:
 DESIGN, PINV = _designs()
 
 
+@dataclass(frozen=True)
+class Models:
+    """A grid of the model's designs laid out for :func:`_fit`: its shape (the grid's, without the
+    model's M x 3), and the pseudo-inverses and the designs as (M, grid x 3) matrices."""
+
+    shape: tuple[int, ...]
+    pinv: np.ndarray
+    design: np.ndarray
+
+    @classmethod
+    def of(cls, design: np.ndarray, pinv: np.ndarray) -> "Models":
+        """The models of ``design`` (..., M, 3) with pseudo-inverses ``pinv`` (..., 3, M)."""
+        m = design.shape[-2]
+        # as reshape lays them out (a copy where a view cannot be had): einsum's sums follow the layout
+        return cls(design.shape[:-2], np.moveaxis(pinv, -1, 0).reshape(m, -1), np.moveaxis(design, -2, 0).reshape(m, -1))
+
+
+# laid out once: each view's two fits are products with them (per view the layout cost some 0.7 ms)
+STEP_MODELS = Models.of(DESIGN[:, 0], PINV[:, 0])  # every blur's plain step (the shortest ramp)
+RAMP_MODELS = tuple(Models.of(DESIGN[b], PINV[b]) for b in range(len(BLURS)))  # per blur, every ramp
+
+
 def _profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """Image values (bilinear) at :data:`OFFSETS` along the unit ``normal`` (K, 2) through ``base`` (K, 2): (K, M)."""
     mx = base[:, 0, None] + normal[:, 0, None] * OFFSETS
@@ -67,15 +91,14 @@ def _profiles(image: np.ndarray, base: np.ndarray, normal: np.ndarray) -> np.nda
     return cv2.remap(image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR).astype(np.float64)
 
 
-def _fit(prof: np.ndarray, design: np.ndarray, pinv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fit(prof: np.ndarray, models: Models) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares coefficients (K, ..., 3) and squared residuals (K, ...) of each profile (K, M) in each
-    model of ``design`` (..., M, 3) with pseudo-inverses ``pinv`` (..., 3, M)."""
-    shape, m = design.shape[:-2], design.shape[-2]
+    of ``models`` (grid ...)."""
     # einsum, not BLAS: a threaded BLAS's workers spin on after these small products, costing more CPU
     # than the product (measured: 30 ms against 1 ms per view)
-    coef = np.einsum("km,mg->kg", prof, np.moveaxis(pinv, -1, 0).reshape(m, -1)).reshape((len(prof),) + shape + (3,))
-    moment = np.einsum("km,mg->kg", prof, np.moveaxis(design, -2, 0).reshape(m, -1)).reshape(coef.shape)
-    res = (prof * prof).sum(axis=1).reshape((-1,) + (1,) * len(shape)) - (coef * moment).sum(axis=-1)
+    coef = np.einsum("km,mg->kg", prof, models.pinv).reshape((len(prof),) + models.shape + (3,))
+    moment = np.einsum("km,mg->kg", prof, models.design).reshape(coef.shape)
+    res = (prof * prof).sum(axis=1).reshape((-1,) + (1,) * len(models.shape)) - (coef * moment).sum(axis=-1)
     return coef, res
 
 
@@ -116,11 +139,11 @@ def face_edge_beside_wall(image: np.ndarray, camera: CameraModel, border: Ellips
     n_clear = int(clear.sum())
     sample = np.flatnonzero(clear)[np.linspace(0, n_clear - 1, min(BLUR_NORMALS, n_clear)).round().astype(int)]
     prof = _profiles(image, base[sample], normal[sample])
-    coef, res = _fit(prof, DESIGN[:, 0], PINV[:, 0])  # (K, blurs, steps): the shortest ramp, a step
+    coef, res = _fit(prof, STEP_MODELS)  # (K, blurs, steps): the shortest ramp, a step
     blur = int(median(np.argmin(res.min(axis=2), axis=1)))
     rise = median(prof[:, -4:].mean(axis=1) - prof[:, :4].mean(axis=1))
     prof = _profiles(image, base[beside], normal[beside])
-    coef, res = _fit(prof, DESIGN[blur], PINV[blur])  # (K, ramps, steps)
+    coef, res = _fit(prof, RAMP_MODELS[blur])  # (K, ramps, steps)
     res[(coef[..., 2] < 0) | (coef[..., 1] < coef[..., 2])] = np.inf
     ramp = res[:, 1:].min(axis=1)
     res = np.where((ramp.min(axis=1) * RAMP_GAIN < res[:, 0].min(axis=1))[:, None], ramp, res[:, 0])
