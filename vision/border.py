@@ -26,7 +26,7 @@ from vision.circle_pose import CirclePose, on_plane, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct, median
 from vision.refine import Refined, edge_profiles
-from vision.tube import FACE_BAND, WINDING_RADIUS, face_seen, wall_depth
+from vision.tube import FACE_BAND, WINDING_RADIUS, face_seen, wall_depth, winding_clear
 
 PARTNER_POINTS = 180
 TOLERANCE_PX = 1.5   # an edge within this of the predicted partner counts
@@ -168,7 +168,7 @@ def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, ou
     sample = deep & np.isfinite(hole) & ok[None, :]
     if sample.sum() < MIN_DEEP_SAMPLES:
         return None, False
-    seen = sample & (face_seen(a) & (True if winding is None else face_seen(winding)))[None, :]
+    seen = sample & (face_seen(a) & (True if winding is None else winding_clear(winding)))[None, :]
     covered = seen.sum() < MIN_DEEP_SAMPLES
     if not covered:  # leave out the angles an occluder covers (else a shaded face or a covered hole: all)
         sample = seen
@@ -192,8 +192,11 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
     the hole should be and fails; an occluder covers hole and annulus alike, so the angles where
     the annulus does not look like the face (:func:`vision.tube.face_seen`) are left out when
     enough others remain; for a ``strong`` core (its winding far brighter than its face) so are the
-    angles where the winding beside it does not look like the winding (an occluder as bright as
-    the face).
+    angles where the winding beside it, in the image, does not look like the winding (an occluder as
+    bright as the face; :func:`vision.tube.winding_clear`: where the core is partly out of frame, the
+    winding ring beside the face in view may lie outside the image, which tells of no occluder, and
+    the hole's dark side may show only there: a bright close-up's lit tube wall reaches deeper than
+    :data:`DEEP_M` elsewhere, one tag view of 13 benchmark sets).
 
     Where too little of the hole's deep side is in the image (a close-up with the core partly out
     of frame shows only the lit wall near the front), a ``strong`` core's border is told by the

@@ -46,6 +46,19 @@ def face_seen(face: np.ndarray) -> np.ndarray:
     return ok & (np.abs(np.where(ok, face, mid) - mid) <= FACE_BAND * mid)
 
 
+def winding_clear(winding: np.ndarray) -> np.ndarray:
+    """Which per-angle samples of a strong core's winding ring ``winding`` (n,) (NaN outside the image)
+    show no occluder over the winding: those that look like the winding (:func:`face_seen`) and those
+    outside the image, where nothing tells of an occluder (a core partly out of frame, the face beside
+    it in view: the face's own samples tell there).
+
+    Returns
+    -------
+    ndarray (n,) bool
+    """
+    return face_seen(winding) | ~np.isfinite(winding)
+
+
 def wall_depth(pose: CirclePose, inner_radius: float, pts: np.ndarray) -> np.ndarray:
     """Depth (m, along the axis) at which the camera ray through front-face points ``pts`` (N, 3)
     meets the tube wall of ``inner_radius``; inf when it does not (it leaves the tube's side)."""

@@ -12,7 +12,7 @@ from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_po
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
 from vision.refine import refine
-from vision.tube import face_seen, tube_choice, wall_depth
+from vision.tube import face_seen, tube_choice, wall_depth, winding_clear
 
 from test_vision_methods import MODEL, _border, _view, draw_core  # the drawn-core helpers
 
@@ -269,6 +269,15 @@ def test_face_seen_leaves_out_an_occluders_run_of_angles():
     assert not seen[40:70].any() and not seen[100:110].any() and not seen[150:].any()
 
 
+def test_a_winding_sample_out_of_the_image_is_no_occluder():
+    winding = np.full(180, 190.0)
+    winding[40:70] = 90.0   # a post as bright as the face over the winding
+    winding[150:] = np.nan  # out of the image
+    clear = winding_clear(winding)
+    assert clear[:40].all() and clear[70:].all()
+    assert not clear[40:70].any()
+
+
 def _tags_tube_view(truth, rng, ri=0.079, thickness=0.03):
     """A tag core's face (grey) with its hole: the lit tube wall inside, dark beyond the far end."""
     pose = CirclePose(truth.translation, truth.rotation[:, 2])
@@ -335,6 +344,26 @@ def test_a_strong_core_whose_holes_deep_side_is_out_of_frame_is_told_by_its_wind
     assert hole_reason(image, MODEL, right, ro, ratio, thickness, strong=True) is None
     assert "too little" in hole_reason(image, MODEL, right, ro, ratio, thickness)  # a faint core's: no winding
     assert "too little" in hole_reason(image, MODEL, right, ro / ratio, ratio, thickness, strong=True)  # ring out
+
+
+def test_a_strong_core_whose_winding_is_out_of_frame_beside_the_holes_dark_side_shows_its_hole():
+    """A tag core close up, its centre 650 px from the image's left edge and its hole's deep side towards
+    it; the lit tube wall reaches deeper than the hole check's depth on this bright close-up, so the hole
+    shows dark only near that edge, at angles where the winding ring beside the core lies out of frame
+    (the annulus still in view). Out of frame is no occluder: those angles count, and the hole shows
+    dark; a ring too far out still fails."""
+    ro, ratio, thickness = 0.083, 0.158 / 0.166, 0.03
+    truth = _view(0.45, 25.0, np.pi, (-0.05, 0.0))
+    image = draw_core(truth, np.random.default_rng(7), outer=0.166, inner=0.158).astype(np.float32)
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    lit_wall = (image < 40) & (np.arange(image.shape[1])[None, :] > 110)  # the hole but near the left edge
+    image[lit_wall] = 60.0
+    annulus, winding = _ring_samples(image, right, np.array([0.5 * (1.0 + ratio) * ro, 1.1 * ro]), MODEL)
+    assert (np.isfinite(annulus) & np.isnan(winding)).sum() >= 20  # the winding out of frame, the face in view
+    share, covered = dark_hole_share(image, MODEL, right, ro, ratio, thickness, strong=True)
+    assert not covered and share >= 0.2
+    assert hole_reason(image, MODEL, right, ro, ratio, thickness, strong=True) is None
+    assert "hole" in hole_reason(image, MODEL, right, ro / ratio, ratio, thickness, strong=True)
 
 
 def test_a_strong_core_whose_holes_deep_side_a_dark_post_covers_is_told_by_its_winding_and_a_tight_fit(core):
