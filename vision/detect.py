@@ -9,7 +9,8 @@ half their perimeter), and the pose from such a candidate must be confirmed by t
 sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
 borders the tube's far rim must not tell the other one, and tells it where the partners' edges are
 too weak to, the pose then confirmed by the far rim's steps), the other border refined too, the
-circle pose solved (closed form, then fitted to both borders at once, for strong borders both
+circle pose solved (closed form, then fitted to both borders at once, a strong outer border alone where
+its inner partner does not fit it; for strong borders both
 refined the axis then by the outer border's shape alone, the inner one's tilted by the tube's
 inside; a faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its
 radius free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the
@@ -216,10 +217,16 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
 
     Once the candidate's border is known, its concentric partner (the annulus's other border) is
     refined too where it shows, and the pose is fitted to both borders' points at once (two
-    concentric coplanar circles of known radii). The reported ellipse is the outer border's when
-    it refined, else the inner one's. A candidate that got as far as a known border, a pose inside
-    the recipe and an axis along the hint is a core in view: its centre (m, camera frame) is
-    appended to ``seen`` whether or not it passes the remaining checks.
+    concentric coplanar circles of known radii). For strong borders, where the candidate is the outer
+    border and its refined inner partner does not fit it (the two borders' fit above the recipe's
+    residual: the partner refined partly on the lit tube wall's far edge, a step a few px inside the
+    inner border), the pose is the outer border's alone, as where the partner does not refine, and
+    must pass the same checks (over the paper and tag views of 13 benchmark sets 9 candidates took
+    it: the 6 that passed were 0.52 deg, 0.19 mm across and 3.6 mm along the view off at most; the
+    hint refused two 13.8 and 16.6 deg off, the far rim one). The reported ellipse is the outer
+    border's when it refined, else the inner one's. A candidate that got as far as a known border,
+    a pose inside the recipe and an axis along the hint is a core in view: its centre (m, camera
+    frame) is appended to ``seen`` whether or not it passes the remaining checks.
 
     For faint borders (``recipe.both_borders``) a candidate refused after its two borders' fit,
     with that fit's axis within the hint's tolerance, gets another pass from where the fit puts
@@ -375,6 +382,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         borders = [(r.points_ideal, recipe.border_diameter(b) / 2.0)
                    for r, b in ((ref_o, "outer"), (ref_i, "inner")) if r is not None]
         fit = fit_concentric(borders, camera.K, pose)
+        if (fit is None or fit.rms_px > recipe.max_residual_px) and border == "outer" and ref_i is not None:
+            ref_i, borders = None, borders[:1]  # the inner partner on the lit wall: the outer border alone
+            fit = fit_concentric(borders, camera.K, pose)
         if fit is None or fit.rms_px > recipe.max_residual_px:
             return None, "the borders do not fit one circle pose", None
         if ref_o is not None and ref_i is not None and own_outer is None:
