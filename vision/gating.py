@@ -19,8 +19,15 @@ from vision.ellipse import Ellipse
 from vision.recipes import Recipe
 from vision.refine import NORMALS, windows_inside
 
-SAME_CORE_M = 0.003           # two accepted poses closer than this (and SAME_CORE_RAD) are one core
-SAME_CORE_RAD = np.deg2rad(2.0)
+SAME_CORE_LATERAL_M = 0.003      # two accepted poses this close across the viewing ray, this close along it and
+SAME_CORE_ALONG_M = 0.010        # with axes within SAME_CORE_RAD are one core. One core's poses over 539 pairs in
+SAME_CORE_RAD = np.deg2rad(2.0)  # 13 benchmark sets: within 0.28 mm across, 5.3 mm along, 1.2 deg; a border taken
+                                 # for the other moves the pose along the ray by 1/radius_ratio - 1 of the range
+                                 # (>= 17.7 mm tags, 36 mm paper and envelope at the nearest 0.35 m); a second core
+                                 # in a wagon is >= 150 mm off
+AGREE_ALONG_M = 0.005            # one core's poses farther apart along the view than the benchmark's axial success
+                                 # tolerance cannot both be right: a doubt (the 539 pairs: all but 2 within 2.3 mm,
+                                 # envelope 18/47 3.0 mm, 2026/35 5.3 mm)
 ROTATION_MIN_ELONGATION = 0.03  # rotation is only checked when 1 - aspect exceeds this
 
 
@@ -143,13 +150,26 @@ def axis_reason(axis: np.ndarray, hint: np.ndarray | None, recipe: Recipe) -> st
     return None
 
 
+def across_and_along(a: pin.SE3, b: pin.SE3) -> tuple[float, float]:
+    """Distance (m) between the centres of poses ``a`` and ``b``: across and along the viewing ray of their
+    midpoint (the camera at the origin). A pose's distance along the view is its least certain part (the
+    ellipse's size), so one core's poses differ mostly along it."""
+    d = b.translation - a.translation
+    ray = (a.translation + b.translation) / np.linalg.norm(a.translation + b.translation)
+    along = float(d @ ray)
+    return float(np.linalg.norm(d - along * ray)), abs(along)
+
+
 def distinct_cores(accepted: list[Accepted]) -> list[list[Accepted]]:
-    """Group accepted candidates that are the same core (poses within SAME_CORE_M and SAME_CORE_RAD)."""
+    """Group accepted candidates that are the same core: their poses within :data:`SAME_CORE_LATERAL_M`
+    across the view and :data:`SAME_CORE_ALONG_M` along it (:func:`across_and_along`), their axes within
+    :data:`SAME_CORE_RAD`, of the group's first member."""
     groups: list[list[Accepted]] = []
     for a in accepted:
         for g in groups:
             ref = g[0].reel2cam
-            if (np.linalg.norm(ref.translation - a.reel2cam.translation) <= SAME_CORE_M
+            across, along = across_and_along(ref, a.reel2cam)
+            if (across <= SAME_CORE_LATERAL_M and along <= SAME_CORE_ALONG_M
                     and float(ref.rotation[:, 2] @ a.reel2cam.rotation[:, 2]) >= np.cos(SAME_CORE_RAD)):
                 g.append(a)
                 break
@@ -159,14 +179,23 @@ def distinct_cores(accepted: list[Accepted]) -> list[list[Accepted]]:
 
 
 def select_one(accepted: list[Accepted]) -> tuple[Accepted | None, str | None]:
-    """The one core among the accepted candidates (its best-fitting member), or None and the reason.
+    """The one core among the accepted candidates (its member whose axis the fit's uncertainty moves
+    least, ``spread.axis``), or None and the reason.
 
     The two borders of one core give the same pose and so fall into one group; a border taken for
-    the other gives a pose some 10% off and so a second group, which refuses the detection.
+    the other gives a pose some 10% off and so a second group, which refuses the detection. Members
+    of one group farther apart along the view than :data:`AGREE_ALONG_M` refuse it too: one core's
+    distance in doubt. The smallest axis spread picks the member whose pose the view pins best (the
+    residual only says how well its edge points fit an ellipse: on benchmark envelope 18/47 two
+    members 3.0 mm apart along the view tie at 0.885 px, and the lower spread is the right one).
     """
     if not accepted:
         return None, "no candidate passed the checks"
     groups = distinct_cores(accepted)
     if len(groups) > 1:
         return None, f"{len(groups)} different cores passed the checks"
-    return min(groups[0], key=lambda a: a.residual_px), None
+    core = groups[0]
+    apart = max(across_and_along(a.reel2cam, b.reel2cam)[1] for a in core for b in core)
+    if apart > AGREE_ALONG_M:
+        return None, f"the core's accepted poses are {apart * 1e3:.1f} mm apart along the view"
+    return min(core, key=lambda a: a.spread.axis), None

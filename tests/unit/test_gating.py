@@ -10,16 +10,17 @@ from motion.pose import frame_with_z
 from vision.circle_pose import CirclePose, PoseSpread, fit_concentric, plane_basis
 from vision.detect import _strong_fit_reason
 from vision.ellipse import Ellipse
-from vision.gating import (MIN_IN_IMAGE, Accepted, axis_reason, border_shape_reason, distinct_cores, fit_reason,
-                           on_arcs, scatter_reason, seen_support, select_one, shape_reason, spread_reason)
+from vision.gating import (MIN_IN_IMAGE, Accepted, across_and_along, axis_reason, border_shape_reason, distinct_cores,
+                           fit_reason, on_arcs, scatter_reason, seen_support, select_one, shape_reason, spread_reason)
 from vision.recipes import builtin_recipe
 
 PAPER = builtin_recipe("paper")
 
 
-def _accepted(x, z_axis=(0.0, 0.0, 1.0), border="outer", residual=0.3):
-    pose = frame_with_z(np.asarray(z_axis, float), np.array([x, 0.0, 0.5]))
-    return Accepted("contour", border, Ellipse((0.0, 0.0), (500.0, 450.0), 0.0), pose, residual, 0.9)
+def _accepted(x, z_axis=(0.0, 0.0, 1.0), border="outer", residual=0.3, axis_spread=1e-3, depth=0.5):
+    pose = frame_with_z(np.asarray(z_axis, float), np.array([x, 0.0, depth]))
+    return Accepted("contour", border, Ellipse((0.0, 0.0), (500.0, 450.0), 0.0), pose, residual, 0.9,
+                    PoseSpread(axis_spread, 1e-4, 1e-3))
 
 
 def test_shape_ranges_of_the_recipe():
@@ -82,7 +83,7 @@ def test_axis_against_the_hint():
 
 
 def test_exactly_one_core():
-    one, twin, other = _accepted(0.0, residual=0.4), _accepted(0.001, residual=0.2), _accepted(0.05)
+    one, twin, other = _accepted(0.0), _accepted(0.001, axis_spread=5e-4), _accepted(0.05)
     assert len(distinct_cores([one, twin])) == 1
     best, why = select_one([one, twin])
     assert best is twin and why is None
@@ -92,6 +93,33 @@ def test_exactly_one_core():
     assert best is None and why
     tilted = _accepted(0.0, z_axis=(np.sin(0.1), 0.0, np.cos(0.1)))
     assert len(distinct_cores([one, tilted])) == 2
+
+
+def test_distance_across_and_along_the_view():
+    # the camera at the origin, the midpoint's ray close to z: 3 mm across, 4 mm along
+    a = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    b = pin.SE3(np.eye(3), np.array([0.003, 0.0, 0.504]))
+    across, along = across_and_along(a, b)
+    assert across == pytest.approx(0.003, abs=2e-5) and along == pytest.approx(0.004, abs=2e-5)
+    assert across_and_along(b, a) == pytest.approx((across, along))
+
+
+def test_one_core_apart_along_the_view():
+    # one core's poses differ mostly along the view (the ellipse's size): 4 mm along is one core, which
+    # a 3 mm ball made two (benchmark envelope 18/47); 4 mm across is two; 6 mm along is a doubt
+    near = _accepted(0.0)
+    assert len(distinct_cores([near, _accepted(0.0, depth=0.504)])) == 1
+    assert len(distinct_cores([near, _accepted(0.004)])) == 2
+    best, why = select_one([near, _accepted(0.0, depth=0.506)])
+    assert best is None and "6.0 mm apart along the view" in why
+
+
+def test_the_member_the_view_pins_best():
+    # the lower residual does not say which pose is right; the smaller axis spread does
+    loose = _accepted(0.0, residual=0.2, axis_spread=np.deg2rad(0.4))
+    pinned = _accepted(0.0, residual=0.4, axis_spread=np.deg2rad(0.1), depth=0.503)
+    best, why = select_one([loose, pinned])
+    assert best is pinned and why is None
 
 
 def test_a_border_taken_for_the_other_is_a_different_core():
