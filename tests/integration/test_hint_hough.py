@@ -78,12 +78,13 @@ def test_a_core_no_circle_of_the_vote_covers_as_a_core_in_full_view_is_found_fro
 
 def test_less_covered_circles_stay_out_beside_a_candidate_covered_as_a_core_in_full_view(monkeypatch):
     # set 11, view 293: beside the inner border's circle the vote finds the tube's far rim inside it,
-    # covered on 0.25; its candidates give poses 3.6 mm from the border's along the axis, which would
-    # make two cores of one
+    # covered on 0.25; its candidates stay out (admitted, they give poses 3.6 mm from the border's along
+    # the view, which vision.gating counts as one core's)
     image, truth, hint = _bench_view(293, 11)
     recipe = builtin_recipe("envelope")
     det = detect_core(image, recipe, MODEL, hint)
     assert det.found, det.reason
     assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.005
+    in_full_view = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)
     monkeypatch.setattr(hint_hough, "MIN_COVERAGE", hint_hough.MIN_COVERAGE_HIDDEN)
-    assert not detect_core(image, recipe, MODEL, hint).found
+    assert len(hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)) > len(in_full_view)
