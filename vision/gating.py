@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from vision.circle_pose import PoseSpread
 from vision.ellipse import Ellipse
 from vision.recipes import Recipe
 from vision.refine import NORMALS, windows_inside
@@ -41,7 +42,7 @@ class Accepted:
     reel2cam: pin.SE3
     residual_px: float
     support: float
-    spread: object = None   # vision.circle_pose.PoseSpread of the pose
+    spread: PoseSpread      # of the pose (accepted poses have one: spread_reason refuses an unknown one)
     far_rim: np.ndarray | None = field(default=None, compare=False)  # (N, 2) ideal px: the tube's far rim
                                                                       # points that pinned the pose, if any
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from fakes.camera import true_camera_model
 from motion.pose import frame_with_z
-from vision.circle_pose import CirclePose, circle_distances, ring_points
+from vision.circle_pose import CirclePose, PoseSpread, circle_distances, ring_points
 from vision.detect import FAR_RIM_MISS_PX, _agree_with_far_rims
 from vision.ellipse import Ellipse
 from vision.gating import Accepted
@@ -32,7 +32,7 @@ def _far_rim(axis: np.ndarray) -> np.ndarray:
 
 def _accepted(axis: np.ndarray, rim: np.ndarray | None, centre: np.ndarray = CENTRE) -> Accepted:
     return Accepted("hough", "outer", Ellipse((800.0, 720.0), (450.0, 440.0), 0.0), frame_with_z(axis, centre),
-                    0.4, 0.6, None, rim)
+                    0.4, 0.6, PoseSpread(1e-3, 1e-4, 1e-3), rim)
 
 
 def test_circle_distances_are_zero_on_the_circle_and_the_offset_off_it():

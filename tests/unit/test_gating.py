@@ -126,7 +126,8 @@ def test_a_border_taken_for_the_other_is_a_different_core():
     # the same ellipse as the inner border instead of the outer one: ~10% farther, a second group
     outer = _accepted(0.0)
     inner_taken = Accepted("rbrown", "outer", outer.ellipse,
-                           pin.SE3(outer.reel2cam.rotation, outer.reel2cam.translation / (77 / 85)), 0.3, 0.9)
+                           pin.SE3(outer.reel2cam.rotation, outer.reel2cam.translation / (77 / 85)), 0.3, 0.9,
+                           outer.spread)
     best, why = select_one([outer, inner_taken])
     assert best is None and "different cores" in why
 
