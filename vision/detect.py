@@ -2,11 +2,12 @@
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy; when the
-Hough's pairs give no candidate for faint borders (the envelope's) or all theirs are refused, a
-centre vote for borders shaped by the axis hint does (:mod:`vision.hint_hough`: borders shown on
-half their perimeter), and the pose from such a candidate must be confirmed by the tube's far end
-(or pinned by its rim). Every candidate of a method is refined at full resolution (undistorted
-sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
+Hough's pairs give no candidate or all theirs are refused, a centre vote for borders shaped by the
+axis hint does (:mod:`vision.hint_hough`: borders shown on half their perimeter; for faint borders,
+the envelope's, before RBrown, for strong ones, paper and tags, the last proposal: a core a post or
+the frame's edge hides in large part), and the pose from such a candidate must be confirmed by the
+tube's far end (for faint borders, or pinned by its rim); such a candidate is not grown outwards.
+Every candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
 borders the tube's far rim must not tell the other one, and tells it where the partners' edges are
 too weak to, the pose then confirmed by the far rim's steps), the other border refined too, the
 circle pose solved (closed form, then fitted to both borders at once, a strong outer border alone where
@@ -265,7 +266,10 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
 
     A ``shaped`` candidate (its shape from the axis hint, not from the image:
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
-    refinement settles: a faint border's pose from it must be confirmed by the far end.
+    refinement settles: a faint border's pose from it must be confirmed by the far end, and so must a
+    strong border's (:func:`vision.far_end.far_end_reason` on :data:`UNSETTLED_FAR_END_SHARE` of the rim:
+    over the tag views of 13 benchmark sets the one strong pose from the vote it refused, 21 %, was 1.0 deg
+    off the axis, the three it confirmed, 58-84 %, 0.02 deg at most).
     """
     settled: list = []
     accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled)
@@ -440,6 +444,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                              UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
     elif far_told:  # a strong border only the far rim told, weaker evidence: the pose must put it on its steps
         why = _far_told_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
+    if not why and confirm and not recipe.both_borders:  # a strong border shaped by the hint: the far end confirms
+        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness, UNSETTLED_FAR_END_SHARE)
     if why:
         return None, why, faint_fit
     why = spread_reason(spread, recipe)
@@ -681,7 +687,9 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
 
     When none passes, the method's further candidates (:data:`SECOND_LOOK`) are evaluated and, for
-    strong borders, the coreless ones grown outwards (:func:`_grown`); ``tried`` (every start
+    strong borders, the coreless ones grown outwards (:func:`_grown`), not the ``shaped`` ones (a vote's
+    circle grown so gave a pose 23 mm off along the view, 1.9 deg off the axis, that its far end confirmed:
+    set 17's tag view 289 with a larger vote); ``tried`` (every start
     evaluated) and ``passes`` (every further pass's start, :func:`evaluate_candidate`) are appended
     to. ``elapsed_s`` of the detection is left 0 for the caller.
     """
@@ -693,7 +701,8 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen,
                                                           passes)
         why, coreless = why + why_more, coreless + coreless_more
-    if not accepted and not recipe.both_borders:  # strong borders: the outer ones the coreless lie inside
+    if not accepted and not recipe.both_borders and not shaped:  # strong borders: the outer ones the coreless
+        # lie inside
         grown = _grown(coreless, image_f, recipe, tried)
         accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, seen, passes, True)[0]
     agreeing = _agree_with_far_rims(accepted, camera, recipe)
@@ -808,8 +817,8 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     passes: list[tuple[Ellipse, bool]] = []  # every further pass's start, shaped or not
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
-        if method == "hough" and hint is not None and recipe.both_borders:  # then the faint borders shaped
-            finders.append((lambda w, r: hinted_candidates(w, r, camera, hint), True))  # by the hint
+        if method == "hough" and hint is not None:  # then the borders shaped by the hint (the strong ones' last)
+            finders.append((lambda w, r: hinted_candidates(w, r, camera, hint), True))
         first_why = None
         for find, shaped in finders:
             candidates = find(work, recipe)[:MAX_CANDIDATES]

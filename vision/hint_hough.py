@@ -19,7 +19,9 @@ perimeter (the envelope's inner border beside the lit tube wall) still has its c
 circle covered enough for a core in full view gives a candidate, less covered ones do (a core
 hidden in part by an occluder or the frame's edge); not beside such a candidate, where the less
 covered circle is the tube's far rim inside the inner border. The hint
-only shapes the start: the candidate is refined on the image like any other.
+only shapes the start: the candidate is refined on the image like any other. Strong borders (paper,
+tags: the view's steepest steps) vote with fewer points, the vote being their last proposal, made on
+views every other method missed or that hold no core.
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ from vision.recipes import Recipe
 
 MAX_POINTS = 3000        # edge points voting (random subsample), working-copy px
 VOTERS = 1500            # of them, the ones voting for centres (all measure the circles' coverage)
+MAX_POINTS_STRONG, VOTERS_STRONG = 1000, 500  # the same for strong borders (paper, tags), the view's steepest
+                                              # steps: enough for the tag cores the vote finds (seed 8 empty
+                                              # views: 9 ms a tag view, 22 ms with the faint borders' budget)
 VOTE_STEP = 2            # px between the radii a point votes at (each line of votes still crosses the centre's bin)
 PEAKS = 3                # centre peaks examined, best first
 RADIAL_COS = np.cos(np.deg2rad(12.0))  # a point counts for a circle when its normal is this close to radial
@@ -170,10 +175,11 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
     pts, tan = edges.points, edges.tangent
     if len(pts) < 20:
         return []
+    max_points, voters = (MAX_POINTS, VOTERS) if recipe.both_borders else (MAX_POINTS_STRONG, VOTERS_STRONG)
     rng = np.random.default_rng(0)
-    density = min(1.0, MAX_POINTS / len(pts))
-    if len(pts) > MAX_POINTS:
-        keep = rng.choice(len(pts), size=MAX_POINTS, replace=False)
+    density = min(1.0, max_points / len(pts))
+    if len(pts) > max_points:
+        keep = rng.choice(len(pts), size=max_points, replace=False)
         pts, tan = pts[keep], tan[keep]
     full = (pts + 0.5) / f - 0.5
     step = np.column_stack([np.cos(tan), np.sin(tan)])
@@ -198,8 +204,8 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
     radii = np.arange(np.floor(r_lo), np.ceil(r_hi_axis * np.sqrt(1.0 + longest ** 2)) + 1.0)
     origin = np.floor(q.min(axis=0))
     span = np.ceil(q.max(axis=0) - origin).astype(int) + 1
-    voters = slice(None, None, max(1, len(q) // VOTERS))
-    acc = cv2.GaussianBlur(centre_votes(q[voters] - origin, normal[voters], radii[::VOTE_STEP], (span[1], span[0])),
+    voting = slice(None, None, max(1, len(q) // voters))
+    acc = cv2.GaussianBlur(centre_votes(q[voting] - origin, normal[voting], radii[::VOTE_STEP], (span[1], span[0])),
                            (0, 0), 1.0)
     found = []
     for _ in range(PEAKS):
