@@ -7,9 +7,10 @@ axis hint does (:mod:`vision.hint_hough`: borders shown on half their perimeter;
 the envelope's, before RBrown, for strong ones, paper and tags, the last proposal: a core a post or
 the frame's edge hides in large part), and the pose from such a candidate must be confirmed by the
 tube's far end (for faint borders, or pinned by its rim); such a candidate is not grown outwards.
-Every candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its border (outer or inner) identified by its concentric partner (for strong
-borders the tube's far rim must not tell the other one, and tells it where the partners' edges are
-too weak to, the pose then confirmed by the far rim's steps), the other border refined too, the
+Every candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
+border (outer or inner) identified by its concentric partner (for strong borders the tube's far rim
+must not tell the other one, and tells it where the partners' edges are too weak to, the pose then
+confirmed by the far rim's steps), the other border refined too, the
 circle pose solved (closed form, then fitted to both borders at once, a strong outer border alone where
 its inner partner does not fit it; for strong borders both
 refined the axis then by the outer border's shape alone, the inner one's tilted by the tube's
@@ -268,8 +269,9 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     :func:`vision.hint_hough.hinted_candidates`) is weaker evidence, as one only the faint
     refinement settles: a faint border's pose from it must be confirmed by the far end, and so must a
     strong border's (:func:`vision.far_end.far_end_reason` on :data:`UNSETTLED_FAR_END_SHARE` of the rim:
-    over the tag views of 13 benchmark sets the one strong pose from the vote it refused, 21 %, was 1.0 deg
-    off the axis, the three it confirmed, 58-84 %, 0.02 deg at most).
+    over the tag views of 13 benchmark sets the four strong poses from the vote it confirmed, 58-84 %,
+    were 0.31 deg off the axis at most; it refused one 0.01 deg off on 25 %, set 18's view 157, and, with
+    the vote on other budgets or with the faint borders' wall test, two 1.0 and 2.2 deg off on 21 and 23 %).
     """
     settled: list = []
     accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled)
@@ -689,7 +691,7 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
     When none passes, the method's further candidates (:data:`SECOND_LOOK`) are evaluated and, for
     strong borders, the coreless ones grown outwards (:func:`_grown`), not the ``shaped`` ones (a vote's
     circle grown so gave a pose 23 mm off along the view, 1.9 deg off the axis, that its far end confirmed:
-    set 17's tag view 289 with a larger vote); ``tried`` (every start
+    set 17's tag view 289, the vote on 1500 points with the faint borders' wall test); ``tried`` (every start
     evaluated) and ``passes`` (every further pass's start, :func:`evaluate_candidate`) are appended
     to. ``elapsed_s`` of the detection is left 0 for the caller.
     """

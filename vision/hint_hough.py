@@ -11,17 +11,21 @@ centre peaks gets the radius (within the size range at that centre: a border's r
 about its image's semi-major axis over the cosine of its ray's angle to the hint) whose circle
 its radially facing points cover most, and then the best covered inside that one (the winding's
 outer edge round a dark reel may cover its circle better than the hole's border); each circle
-covered enough gets fitted (least squares) to the points on it that are clear of the lit tube
-wall (beside the wall the dark inside's outline is the wall's far edge, inside the border), and
-becomes the image ellipse (distorted px) of that circle, followed by its concentric partner as the
-outer border. The vote needs no particular part of a border, so a border hidden on half its
-perimeter (the envelope's inner border beside the lit tube wall) still has its centre. Where no
-circle covered enough for a core in full view gives a candidate, less covered ones do (a core
-hidden in part by an occluder or the frame's edge); not beside such a candidate, where the less
-covered circle is the tube's far rim inside the inner border. The hint
-only shapes the start: the candidate is refined on the image like any other. Strong borders (paper,
-tags: the view's steepest steps) vote with fewer points, the vote being their last proposal, made on
-views every other method missed or that hold no core.
+covered enough gets fitted (least squares) to the points on it, for faint borders those clear of
+the lit tube wall (beside the wall the dark inside's outline is the wall's far edge, inside the
+border), and becomes the image ellipse (distorted px) of that circle, for faint borders followed by
+its concentric partner as the outer border. The vote needs no particular part of a border, so a
+border hidden on half its perimeter (the envelope's inner border beside the lit tube wall) still has
+its centre. Where no circle covered enough for a core in full view gives a candidate, less covered
+ones do (a core hidden in part by an occluder or the frame's edge); not beside such a candidate,
+where the less covered circle is the tube's far rim inside the inner border. The hint only shapes
+the start: the candidate is refined on the image like any other.
+
+Strong borders (paper, tags: the view's steepest steps) vote with fewer points, the vote being their
+last proposal, made on views every other method missed or that hold no core; a strong candidate may
+be either border (the partners' edges tell which, and its refinement reaches the other one), so no
+partner start follows it (over the paper and tag views of 13 benchmark sets no partner start was
+accepted, and leaving them out halves the vote's refinements on empty views).
 """
 
 from __future__ import annotations
@@ -144,18 +148,22 @@ def fit_circle(pts: np.ndarray, centre: np.ndarray, radius: float, iterations: i
 
 
 def _clear_circle(q: np.ndarray, normal: np.ndarray, ideal: np.ndarray, centre: np.ndarray, rho: float,
-                  R: np.ndarray, K: np.ndarray, hint: np.ndarray, fv: float, pp: np.ndarray
+                  R: np.ndarray, K: np.ndarray, hint: np.ndarray, fv: float, pp: np.ndarray, faint: bool
                   ) -> tuple[np.ndarray, float] | None:
     """The circle (centre (2,), radius, px of the turned view) fitted, twice, to the points ``q`` (N, 2)
     (ideal px ``ideal`` (N, 2)) within :data:`INLIER_PX` of the circle ``centre``, ``rho`` and facing
-    radially, of those only the ones clear of the lit tube wall (:func:`vision.border.clear_of_wall`:
-    there the dark inside's outline is the wall's far edge, a little inside the border); None when
-    fewer than :data:`MIN_FIT_POINTS` are."""
+    radially, for ``faint`` borders of those only the ones clear of the lit tube wall
+    (:func:`vision.border.clear_of_wall`: there the dark inside's outline is the wall's far edge, a little
+    inside the border); None when fewer than :data:`MIN_FIT_POINTS` are. A strong core's circle is as
+    often its outer border, the view's steepest step, which the wall inside the inner one does not
+    touch: where that border shows only on its arc beside the wall (the tag views 52 of set 18 and 19 of
+    set 19, hidden elsewhere), the wall's test left none of its 156 and 240 points."""
     for _ in range(2):
         d = q - centre
         dist = np.hypot(d[:, 0], d[:, 1])
         on = (np.abs(dist - rho) <= INLIER_PX) & (np.abs((d * normal).sum(axis=1)) >= RADIAL_COS * dist)
-        on[on] = clear_of_wall(ideal[on], K, CirclePose(R.T @ _ray(centre, fv, pp), hint))
+        if faint:
+            on[on] = clear_of_wall(ideal[on], K, CirclePose(R.T @ _ray(centre, fv, pp), hint))
         if on.sum() < MIN_FIT_POINTS:
             return None
         circle = fit_circle(q[on], centre, rho)
@@ -167,8 +175,9 @@ def _clear_circle(q: np.ndarray, normal: np.ndarray, ideal: np.ndarray, centre: 
 
 def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint: np.ndarray) -> list[Ellipse]:
     """Ellipses (full-resolution, distorted px) of the circles of the hint's plane that the edge
-    points' centre vote finds (see the module docstring), most covered first, each followed by its
-    concentric partner as the outer border (a start on the other border, refined its own way); those
+    points' centre vote finds (see the module docstring), most covered first, for faint borders each
+    followed by its concentric partner as the outer border (a start on the other border, refined its
+    own way); those
     covered on :data:`MIN_COVERAGE_HIDDEN` only when none covered on :data:`MIN_COVERAGE` gives one."""
     f = work.scale
     edges = work.edges(recipe)
@@ -219,14 +228,15 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
         circles = _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio, MIN_COVERAGE_HIDDEN)
         for k, (centre, rho, coverage) in enumerate(circles):
             full_view = all(c[2] >= MIN_COVERAGE for c in circles[:k + 1])  # as the nesting at MIN_COVERAGE finds it
-            circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp)
+            circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp, recipe.both_borders)
             if circle is None:
                 continue
             centre, rho = circle
-            # the circle in the turned view at depth 1 (its centre's ray and radius there), and its
-            # concentric partner taken as the outer border (the dark hole's border is the one that shows)
+            # the circle in the turned view at depth 1 (its centre's ray and radius there), and for faint
+            # borders its concentric partner taken as the outer border (the dark hole's border is the one
+            # that shows)
             face = CirclePose(R.T @ _ray(centre, fv, pp), hint)
-            for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio)):
+            for rank, ratio in enumerate((1.0, 1.0 / recipe.radius_ratio) if recipe.both_borders else (1.0,)):
                 e = partner_ellipse(face, rho / fv, ratio, camera)
                 if e is not None and border_shape_reason(e, recipe) is None:
                     found.append((-coverage, rank, e, full_view))

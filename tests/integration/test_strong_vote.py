@@ -18,10 +18,12 @@ pytestmark = pytest.mark.integration
 MODEL = true_camera_model()
 
 
-@pytest.mark.parametrize("seed, index", [(8, 274), (20, 22)])
+@pytest.mark.parametrize("seed, index", [(8, 274), (20, 22), (18, 52)])
 def test_a_tag_core_no_earlier_method_proposes_is_found_by_the_hint_shaped_vote(seed, index, monkeypatch):
     # set 8, view 274 (bright): a contour's ellipse 9 deg off the hint, nothing else near the core; set 20,
-    # view 22 (blurred): posts over much of the borders, every earlier candidate off the core
+    # view 22 (blurred): posts over much of the borders, every earlier candidate off the core; set 18, view
+    # 52 (bright, out of frame): the outer border shows only on its arc beside the lit tube wall, whose test
+    # (for the faint inner border's points) would leave none of it to the vote's circle fit
     det, outcome = _bench_outcome(index, seed, "tags")
     assert det.found and det.method == "hough", det.reason
     assert outcome == "success"
@@ -29,12 +31,21 @@ def test_a_tag_core_no_earlier_method_proposes_is_found_by_the_hint_shaped_vote(
     assert not _bench_outcome(index, seed, "tags")[0].found
 
 
+def _vote_as_for_faint_borders(monkeypatch, max_points: int, voters: int):
+    """The strong borders' vote made on ``max_points`` edge points, ``voters`` of them voting, and its
+    circles fitted to their points clear of the lit tube wall only, as the faint borders' are: a vote
+    that gives starts off the core's border."""
+    monkeypatch.setattr(hint_hough, "MAX_POINTS_STRONG", max_points)
+    monkeypatch.setattr(hint_hough, "VOTERS_STRONG", voters)
+    clear_circle = hint_hough._clear_circle
+    monkeypatch.setattr(hint_hough, "_clear_circle", lambda *args: clear_circle(*args[:-1], True))
+
+
 def test_a_strong_border_pose_from_the_vote_needs_the_far_end_to_confirm_it(monkeypatch):
-    # set 15, view 241 (dark, a post over the core), the vote on the faint borders' 3000 points: its first
-    # candidate passes every other check 1.0 deg off the axis (0.8 mm across, 3.0 mm along the view); the
-    # far end confirms that pose on 21 % of its rim
-    monkeypatch.setattr(hint_hough, "MAX_POINTS_STRONG", hint_hough.MAX_POINTS)
-    monkeypatch.setattr(hint_hough, "VOTERS_STRONG", hint_hough.VOTERS)
+    # set 15, view 241 (dark, a post over the core), the vote made as for faint borders: its first candidate
+    # passes every other check 1.0 deg off the axis (0.8 mm across, 3.0 mm along the view); the far end
+    # confirms that pose on 21 % of its rim
+    _vote_as_for_faint_borders(monkeypatch, hint_hough.MAX_POINTS, hint_hough.VOTERS)
     image, truth, hint = _bench_view(241, 15, "tags")
     recipe = builtin_recipe("tags")
     cand = hinted_candidates(WorkImage.of(image), recipe, MODEL, hint)[0]
@@ -47,11 +58,10 @@ def test_a_strong_border_pose_from_the_vote_needs_the_far_end_to_confirm_it(monk
 
 
 def test_the_votes_candidates_are_not_grown_to_the_outermost_border(monkeypatch):
-    # set 17, view 289 (dark, out of frame), the vote on 1500 points: its two candidates reach no core, and
-    # the outermost strong border outside one of them gives a pose 23 mm off along the view, 1.9 deg off the
-    # axis, its far end agreeing
-    monkeypatch.setattr(hint_hough, "MAX_POINTS_STRONG", 1500)
-    monkeypatch.setattr(hint_hough, "VOTERS_STRONG", 750)
+    # set 17, view 289 (dark, out of frame), the vote made as for faint borders on 1500 points: its two
+    # candidates reach no core, and the outermost strong border outside one of them gives a pose 23 mm off
+    # along the view, 1.9 deg off the axis, its far end agreeing
+    _vote_as_for_faint_borders(monkeypatch, 1500, 750)
     image, truth, hint = _bench_view(289, 17, "tags")
     recipe = builtin_recipe("tags")
     image_f = image.astype(np.float32)
