@@ -2,50 +2,46 @@
 
 The recipe's methods are tried in order (paper and tag reels: contour, RBrown, Hough; the outer
 envelope: Hough, RBrown), the edge methods sharing one edge extraction of the 480p copy; when the
-Hough's pairs give no candidate or all theirs are refused, a centre vote for borders shaped by the
-axis hint does (:mod:`vision.hint_hough`: borders shown on half their perimeter; for faint borders,
-the envelope's, before RBrown, for strong ones, paper and tags, the last proposal: a core a post or
-the frame's edge hides in large part), and the pose from such a candidate must be confirmed by the
-tube's far end (for faint borders, or pinned by its rim); such a candidate is not grown outwards.
-Every candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its
-border (outer or inner) identified by its concentric partner (for strong borders the tube's far rim
-must not tell the other one, and tells it where the partners' edges are too weak to, the pose then
-confirmed by the far rim's steps), the other border refined too, the
-circle pose solved (closed form, then fitted to both borders at once, a strong outer border alone where
-its inner partner does not fit it; for strong borders both
-refined the axis then by the outer border's shape alone, the inner one's tilted by the tube's
-inside; a faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with its
-radius free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the
-face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows
-clearly, with the far rim's points instead of the outer border's, the tube's length pinning the
-axis; seen nearly frontally, where only the far rim's search clear of the front border finds it, on
-the axis it pins) and gated: recipe ranges (for a faint outer border those of the outer border the pose puts in
-the image), fit (the edge support counted over the part of a border in
-the image), pose uncertainty, axis against the hint, the dark hole inside the inner border (for strong
-borders whose hole a post covers on its deep side: the winding and a tight fit instead), an evenly lit
-annulus (strictly for faint outer borders), the winding's look and, for faint outer borders, the tube's
-far end (:mod:`vision.far_end`; unless its rim pinned the pose);
-for strong borders also their polarity (brighter outside) and the pose's footing: it must not rest
-on scattered edge points off the borders' arcs, and the outer border's own axis must agree with the
-two borders'. A faint border's candidate that does not settle under the refinement is refined as the
-faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only
-not contradicted; one refused after its two borders' fit gets further passes, each from where the
-last fit puts the inner border, in a narrow window; the faint outer partner the inner border
-predicts is settled (:mod:`vision.faint`), and when that candidate and its passes are all refused,
-they are made again with the partner refined by one narrowed pass; a faint outer partner refused
-so (in a dark view, seen only on the film's bright streaks) is refined with each sign of step, and
-then the pose must be confirmed by the far end. Which of the two pose solutions
-is real is told by the axis hint and by the inside of the core's tube (:mod:`vision.tube`), which
-must not contradict each other. When no candidate of the contour method passes, its contours merged with an
-occluder are looked at too (a neighbour's face may have been the only proper contour). When no
-candidate of a method passes, those that reached no core (a dark contour cut short by the lit tube
-wall, an inner border that does not refine) are grown to the outermost strong border within a few
-annulus widths outside them and evaluated from there (strong borders only: the paper's and tags'
-outer border is the strongest step). Of a method's accepted candidates, one whose pose puts the
-tube's far rim off where another candidate of the same core found it (that rim pinned the other's
-pose) is refused. The first method that leaves exactly one core, with no other core seen, wins. Any
-doubt gives ``found=False`` with the reason.
-"""
+Hough's pairs give no candidate or all theirs are refused, a centre vote for borders shaped by the axis
+hint does (:mod:`vision.hint_hough`: borders shown on half their perimeter; for faint borders, the
+envelope's, before RBrown, for strong ones, paper and tags, the last proposal: a core a post or the
+frame's edge hides in large part), and the pose from such a candidate must be confirmed by the tube's
+far end (for faint borders, or pinned by its rim); such a candidate is not grown outwards. Every
+candidate of a method is refined at full resolution (undistorted sub-pixel edge points), its border
+(outer or inner) identified by its concentric partner (for strong borders the tube's far rim must not
+tell the other one, and tells it where the partners' edges are too weak to, the pose then confirmed by
+the far rim's steps), the other border refined too, the circle pose solved (closed form, then fitted to
+both borders at once, a strong outer border alone where its inner partner does not fit it; for strong
+borders both refined the axis then by the outer border's shape alone, the inner one's tilted by the
+tube's inside; a faint outer border, as the envelope's, refined by :mod:`vision.faint` and fitted with
+its radius free, the inner one only where it is clear of the lit tube wall, beside the dim wall at the
+face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's far end shows clearly,
+with the far rim's points instead of the outer border's, the tube's length pinning the axis; seen nearly
+frontally, where only the far rim's search clear of the front border finds it, on the axis it pins) and
+gated: recipe ranges (for a faint outer border those of the outer border the pose puts in the image),
+fit (the edge support counted over the part of a border in the image), pose uncertainty, axis against
+the hint, the dark hole inside the inner border (for strong borders whose hole a post covers on its deep
+side: the winding and a tight fit instead), an evenly lit annulus (strictly for faint outer borders),
+the winding's look and, for faint outer borders, the tube's far end (:mod:`vision.far_end`; unless its
+rim pinned the pose); for strong borders also their polarity (brighter outside) and the pose's footing:
+it must not rest on scattered edge points off the borders' arcs, and the outer border's own axis must
+agree with the two borders'. A faint border's candidate that does not settle under the refinement is
+refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far
+end, not only not contradicted; one refused after its two borders' fit gets further passes, each from
+where the last fit puts the inner border, in a narrow window; the faint outer partner the inner border
+predicts is settled (:mod:`vision.faint`), and when that candidate and its passes are all refused, they
+are made again with the partner refined by one narrowed pass; a faint outer partner refused so (in a
+dark view, seen only on the film's bright streaks) is refined with each sign of step, and then the pose
+must be confirmed by the far end. Which of the two pose solutions is real is told by the axis hint and
+by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. When no
+candidate of the contour method passes, its contours merged with an occluder are looked at too (a
+neighbour's face may have been the only proper contour). When no candidate of a method passes, those
+that reached no core (a dark contour cut short by the lit tube wall, an inner border that does not
+refine) are grown to the outermost strong border within a few annulus widths outside them and evaluated
+from there (strong borders only: the paper's and tags' outer border is the strongest step). Of a
+method's accepted candidates, one whose pose puts the tube's far rim off where another candidate of the
+same core found it (that rim pinned the other's pose) is refused. The first method that leaves exactly
+one core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason. """
 
 from __future__ import annotations
 
@@ -703,8 +699,7 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen,
                                                           passes)
         why, coreless = why + why_more, coreless + coreless_more
-    if not accepted and not recipe.both_borders and not shaped:  # strong borders: the outer ones the coreless
-        # lie inside
+    if not accepted and not recipe.both_borders and not shaped:  # strong: the outer ones the coreless lie inside
         grown = _grown(coreless, image_f, recipe, tried)
         accepted = _evaluate_all(grown, method, shaped, image_f, camera, recipe, hint, seen, passes, True)[0]
     agreeing = _agree_with_far_rims(accepted, camera, recipe)
