@@ -255,15 +255,16 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     per_angle = np.full(annulus.shape[1], np.nan)
     per_angle[seen] = np.nanmedian(annulus[:, seen], axis=0)
     clear = seen & (per_angle >= COVERED * (np.nanmedian(per_angle) if seen.any() else np.inf))
+    band = median_of_three(winding)  # per angle (NaN outside the image)
     if winding_seen:
-        clear &= face_seen(np.median(winding, axis=0))
+        clear &= face_seen(band)
     r, dark_fifth, face = _winding_ratio(annulus[:, clear], winding[:, clear])
     if r is None:
         return "too little of the winding in the image to tell the reel type"
     clipped = dark_fifth >= SATURATED
     r_lo = r
     if one_occluder and lo is not None and r < lo:
-        occluded = winding_occluder(np.median(winding, axis=0), clear)
+        occluded = winding_occluder(band, clear)
         if occluded is not None:
             r_clear = _winding_ratio(annulus[:, clear & ~occluded], winding[:, clear & ~occluded])[0]
             r_lo = r if r_clear is None else r_clear

@@ -151,10 +151,7 @@ def area_resized(image_f: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     at a fractional scale OpenCV's one pass over both axes costs some 1.5 times as much (measured,
     OpenCV 4.14; every pixel the same over 661 rendered views).
     """
-    w, h = size
-    cols = cv2.resize(image_f, (w, image_f.shape[0]), interpolation=cv2.INTER_AREA)
-    both = cv2.resize(cols, (w, h), interpolation=cv2.INTER_AREA)
-    return np.rint(both, out=both).astype(np.uint8)
+    return _area_in_two(image_f, (size[0], image_f.shape[0]), size)
 
 
 def block_mean_halved(image_f: np.ndarray, k: int) -> np.ndarray:
@@ -167,8 +164,13 @@ def block_mean_halved(image_f: np.ndarray, k: int) -> np.ndarray:
     the same over 390 rendered views and random images for k = 4, 6, 8).
     """
     h, w = image_f.shape
-    half = cv2.resize(image_f, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-    out = cv2.resize(half, (w // k, h // k), interpolation=cv2.INTER_AREA)
+    return _area_in_two(image_f, (w // 2, h // 2), (w // k, h // k))
+
+
+def _area_in_two(image_f: np.ndarray, first: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
+    """``image_f`` (h, w) float32 area-averaged (``cv2.INTER_AREA``) to ``first`` (w', h') px, then to
+    ``size``, rounded half to even to uint8 (as OpenCV's saturation of a uint8 result is)."""
+    out = cv2.resize(cv2.resize(image_f, first, interpolation=cv2.INTER_AREA), size, interpolation=cv2.INTER_AREA)
     return np.rint(out, out=out).astype(np.uint8)
 
 

@@ -235,18 +235,12 @@ def _along_rim(d: np.ndarray, index: np.ndarray) -> np.ndarray:
     return out
 
 
-def front_gaps_px(camera: CameraModel, pose: CirclePose, inner_radius: float, thickness: float) -> np.ndarray:
-    """Per far rim point of ``pose`` (:data:`POINTS`,): how far its image lies from the front inner border's,
-    px, at the front border's point on the same radius of the face as where the ray to the rim point crosses
-    the face (0 where the far rim passes under the front border, at the ends of its visible arc)."""
-    rim = _rims([pose], inner_radius, thickness)[0, :POINTS]
-    return _front_gaps(camera, pose, rim, camera.project(rim), inner_radius)
-
-
-def _front_gaps(camera: CameraModel, pose: CirclePose, rim: np.ndarray, rim_px: np.ndarray, inner_radius: float
-                ) -> np.ndarray:
-    """:func:`front_gaps_px` of the far rim points ``rim`` (:data:`POINTS`, 3) m of ``pose`` and their
-    images ``rim_px`` (:data:`POINTS`, 2) px."""
+def front_gaps_px(camera: CameraModel, pose: CirclePose, rim: np.ndarray, rim_px: np.ndarray, inner_radius: float
+                  ) -> np.ndarray:
+    """Per far rim point ``rim`` (:data:`POINTS`, 3) m of ``pose`` (:func:`_rims`), imaged at ``rim_px``
+    (:data:`POINTS`, 2) px: how far its image lies from the front inner border's, px, at the front border's
+    point on the same radius of the face as where the ray to the rim point crosses the face (0 where the far
+    rim passes under the front border, at the ends of its visible arc)."""
     crossing = rim * ((pose.center @ pose.normal) / (rim @ pose.normal))[:, None]
     radial = crossing - pose.center
     front = pose.center + inner_radius * radial / np.linalg.norm(radial, axis=1, keepdims=True)
@@ -282,7 +276,7 @@ def far_rim_points(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
         px, out, vis, inside, rims = _rim_normals(camera, poses, inner_radius, thickness, half, image.shape, 1)
         sel = vis[0] & inside[0]  # whole windows inside the image (as normal_profiles keeps them)
         if clear_of_front:
-            sel &= _front_gaps(camera, poses[0], rims[0, :POINTS], px[0], inner_radius) > half
+            sel &= front_gaps_px(camera, poses[0], rims[0, :POINTS], px[0], inner_radius) > half
         if sel.sum() < RIM_MIN_POINTS:
             return None
         rim, out = px[0][sel], out[0][sel]

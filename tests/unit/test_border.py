@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vision.border import (COVERED_STRONG, MAX_OCCLUDED_WINDING, _ring_samples, annulus_reason, border_evidence,
-                           covered_angles, dark_hole_share, hole_reason, partner_ellipse, winding_occluder,
-                           winding_reason)
+                           covered_angles, dark_hole_share, hole_reason, median_of_three, partner_ellipse,
+                           winding_occluder, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -385,8 +385,6 @@ def test_a_strong_core_whose_holes_deep_side_a_dark_post_covers_is_told_by_its_w
 
 
 def test_median_of_three_is_numpys_median_of_each_column_nan_where_one_is():
-    from vision.border import median_of_three
-
     rng = np.random.default_rng(2)
     rows = rng.integers(0, 6, (3, 500)).astype(float)  # ties too
     rows[rng.random((3, 500)) < 0.05] = np.nan

@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 
 from vision.circle_pose import CirclePose, ring_points
-from vision.far_end import border_by_far_rim, far_end_reason, far_rim_points, near_shares, tilted
+from vision.far_end import (POINTS, _rim_normals, _rims, border_by_far_rim, far_end_reason, far_rim_points,
+                            front_gaps_px, near_shares, tilted)
 
 from test_vision_methods import MODEL, _view
 
@@ -133,7 +134,6 @@ def test_the_search_s_first_pose_looked_at_alone_is_as_looked_at_with_its_tilts(
     """``far_rim_points`` looks at its untilted pose's rim alone (directions, visibility, windows, gaps to the
     front border) and takes only the points of the tilted ones: the same values, to the last bit, as when
     every pose's are made at once."""
-    from vision.far_end import POINTS, _front_gaps, _rim_normals, front_gaps_px
     rng = np.random.default_rng(12)
     partly = 0
     for _ in range(20):
@@ -146,6 +146,7 @@ def test_the_search_s_first_pose_looked_at_alone_is_as_looked_at_with_its_tilts(
         for e, f in zip(every[1:4], first[1:4]):
             assert len(f) == 1 and np.array_equal(e[:1], f)
         partly += every[2][0].any() and not every[2][0].all()
-        gaps = _front_gaps(MODEL, pose, first[4][0, :POINTS], first[0][0], RI)
-        assert np.array_equal(gaps, front_gaps_px(MODEL, pose, RI, T))
+        gaps = front_gaps_px(MODEL, pose, first[4][0, :POINTS], first[0][0], RI)
+        rim = _rims([pose], RI, T)[0, :POINTS]  # the pose's rim made and projected on its own
+        assert np.array_equal(gaps, front_gaps_px(MODEL, pose, rim, MODEL.project(rim), RI))
     assert partly >= 10  # most of the poses show part of their far rim

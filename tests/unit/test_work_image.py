@@ -5,7 +5,7 @@ import numpy as np
 import cv2
 import pytest
 
-from vision.edges import WORK_ROWS, WorkImage, area_resized
+from vision.edges import WORK_ROWS, WorkImage, area_resized, block_mean_halved
 
 
 def _image(h=1544, w=2064, seed=3):
@@ -23,8 +23,6 @@ def test_coarse_copy_is_the_block_mean_over_an_integer_factor():
 
 @pytest.mark.parametrize("k", [4, 6, 8])
 def test_coarse_copy_of_an_even_factor_is_opencvs_area_resize_pixel_for_pixel(k):
-    from vision.edges import block_mean_halved
-
     rng = np.random.default_rng(k)
     h, w = 1544 // k * k, 2064 // k * k
     # noise, and steps of a few grey levels: every rounding case of the mean (ties included)
