@@ -25,23 +25,24 @@ side: the winding and a tight fit instead), an evenly lit annulus (strictly for 
 the winding's look and, for faint outer borders, the tube's far end (:mod:`vision.far_end`; unless its
 rim pinned the pose); for strong borders also their polarity (brighter outside) and the pose's footing:
 it must not rest on scattered edge points off the borders' arcs, and the outer border's own axis must
-agree with the two borders'. A faint border's candidate that does not settle under the refinement is
-refined as the faint partner is (:mod:`vision.faint`), and then its pose must be confirmed by the far
-end, not only not contradicted; one refused after its two borders' fit gets further passes, each from
-where the last fit puts the inner border, in a narrow window; the faint outer partner the inner border
-predicts is settled (:mod:`vision.faint`), and when that candidate and its passes are all refused, they
-are made again with the partner refined by one narrowed pass; a faint outer partner refused so (in a
-dark view, seen only on the film's bright streaks) is refined with each sign of step, and then the pose
-must be confirmed by the far end. Which of the two pose solutions is real is told by the axis hint and
-by the inside of the core's tube (:mod:`vision.tube`), which must not contradict each other. When no
-candidate of the contour method passes, its contours merged with an occluder are looked at too (a
-neighbour's face may have been the only proper contour). When no candidate of a method passes, those
-that reached no core (a dark contour cut short by the lit tube wall, an inner border that does not
-refine) are grown to the outermost strong border within a few annulus widths outside them and evaluated
-from there (strong borders only: the paper's and tags' outer border is the strongest step). Of a
-method's accepted candidates, one whose pose puts the tube's far rim off where another candidate of the
-same core found it (that rim pinned the other's pose) is refused. The first method that leaves exactly
-one core, with no other core seen, wins. Any doubt gives ``found=False`` with the reason. """
+agree with the two borders' (more loosely where that axis, the pose's, is precise). A faint border's
+candidate that does not settle under the refinement is refined as the faint partner is
+(:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only not contradicted;
+one refused after its two borders' fit gets further passes, each from where the last fit puts the inner
+border, in a narrow window; the faint outer partner the inner border predicts is settled
+(:mod:`vision.faint`), and when that candidate and its passes are all refused, they are made again with
+the partner refined by one narrowed pass; a faint outer partner refused so (in a dark view, seen only on
+the film's bright streaks) is refined with each sign of step, and then the pose must be confirmed by the
+far end. Which of the two pose solutions is real is told by the axis hint and by the inside of the
+core's tube (:mod:`vision.tube`), which must not contradict each other. When no candidate of the contour
+method passes, its contours merged with an occluder are looked at too (a neighbour's face may have been
+the only proper contour). When no candidate of a method passes, those that reached no core (a dark
+contour cut short by the lit tube wall, an inner border that does not refine) are grown to the outermost
+strong border within a few annulus widths outside them and evaluated from there (strong borders only:
+the paper's and tags' outer border is the strongest step). Of a method's accepted candidates, one whose
+pose puts the tube's far rim off where another candidate of the same core found it (that rim pinned the
+other's pose) is refused. The first method that leaves exactly one core, with no other core seen, wins.
+Any doubt gives ``found=False`` with the reason. """
 
 from __future__ import annotations
 
@@ -94,6 +95,13 @@ FAR_TOLD_MISS_PX = RIM_MAX_RMS_PX  # RMS: a pose whose border the far rim told p
                                    # of 1212 over 13 sets; ellipses between the borders 2.3 deg off: 3.0, 3.2 px)
 PARTNER_SUPPORT = 0.3   # the other border counts when this share of it refines
 OUTER_AGREEMENT_RAD = np.deg2rad(1.2)  # the outer border's own axis and the two borders' (faint and strong)
+PRECISE_OUTER_SPREAD_RAD = np.deg2rad(0.3)     # strong borders: an outer border's own axis this precise
+PRECISE_OUTER_AGREEMENT_RAD = np.deg2rad(1.9)  # may lie this far off the two borders' (the pose is on it).
+# Over the paper and tag views of 13 sets the candidates 1.2-1.9 deg off had spreads 0.21, 0.16, 0.06 deg and
+# own axes 0.67, 0.73, 0.11 deg off the truth (their fits 0.57, 2.15, 1.77 deg); the only other one over 1.2 deg,
+# 2.19 deg off, had 0.43 deg and its own axis 1.42 deg off (seed 12's paper view 75). Not for faint borders,
+# whose pose is the two borders' fit: over 1.2 deg off, the envelope's accurate fits' outer borders had spreads
+# of 0.10-0.47 deg, the inaccurate and wrong ones' 0.11-0.82 deg (a biased shape, not noise, tilts them).
 FAINT_RADIUS_REL = 0.03  # a faint outer border's fitted radius within this of the core's (the inner
                          # border taken for the outer one is 10 % off)
 FAINT_WINDOW = 0.4       # of the gap to the inner border: half-width of the faint outer border's search
@@ -421,8 +429,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if seen is not None:
         seen.append(pose.center)
     if strong_fit is not None:
-        outer_axis = None if ref_i is None or own_outer is None else own_outer.normal
-        why = _strong_fit_reason(*strong_fit, camera.K, outer_axis)
+        outer_own = None if ref_i is None or own_outer is None else (ref_o, own_outer)
+        why = _strong_fit_reason(*strong_fit, camera.K, outer_own)
         if why:
             return None, why, None
     why = hole_reason(image_f, camera, pose, outer_r, ratio, recipe.thickness, not recipe.both_borders,
@@ -524,14 +532,18 @@ def _either_sign(image_f: np.ndarray, camera: CameraModel, predicted: Ellipse, w
 
 
 def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, K: np.ndarray,
-                       outer_axis: np.ndarray | None) -> str | None:
+                       outer_own: tuple[Refined, CirclePose] | None) -> str | None:
     """Why the fit of strong borders (paper, tags) is doubtful although it holds its points, or None.
 
-    ``borders`` are the fit's (ideal px points, radius m), ``outer_axis`` (3,) the outer border's own
-    closed-form axis when both borders were fitted (else None). Left out, the points off the
-    borders' arcs must not move the axis by more than the fit's spread allows
+    ``borders`` are the fit's (ideal px points, radius m; the outer border's first), ``outer_own`` the
+    refined outer border and its own closed-form pose when both borders were fitted (else None). Left
+    out, the points off the borders' arcs must not move the axis by more than the fit's spread allows
     (:func:`vision.gating.scatter_reason`), and the outer border's own axis must agree with the two
-    borders' within :data:`OUTER_AGREEMENT_RAD` (a biased arc of the inner border tilts the fit).
+    borders' within :data:`OUTER_AGREEMENT_RAD` (a biased arc of the inner border tilts the fit), or,
+    where that axis is precise (its spread under the outer border's fit uncertainty,
+    :func:`vision.circle_pose.pose_spread`, within :data:`PRECISE_OUTER_SPREAD_RAD`: a long clean arc),
+    within :data:`PRECISE_OUTER_AGREEMENT_RAD`: the pose lies on that axis (:func:`_on_outer_axis`), and
+    the inner border's arc tilts the two borders' fit by up to some 2 deg.
     """
     c = K @ fit.pose.center
     arcs = [(pts[on_arcs(pts, c[:2] / c[2])], r) for pts, r in borders]
@@ -541,9 +553,16 @@ def _strong_fit_reason(borders: list[tuple[np.ndarray, float]], fit: ConcentricF
         alone = fit_concentric(arcs, K, fit.pose) if kept >= MIN_ARC_POINTS_FIT else None
         moved = None if alone is None else float(np.arccos(np.clip(alone.pose.normal @ fit.pose.normal, -1, 1)))
     why = scatter_reason(moved, fit.spread)
-    if why or outer_axis is None:
+    if why or outer_own is None:
         return why
-    return _agreement_reason("outer", outer_axis, fit.pose.normal, OUTER_AGREEMENT_RAD)
+    ref_o, own = outer_own
+    why = _agreement_reason("outer", own.normal, fit.pose.normal, OUTER_AGREEMENT_RAD)
+    if why is None:
+        return None
+    spread = pose_spread(ref_o.ideal, ref_o.cov, K, borders[0][1], own)  # only here: some 5 ms CPU
+    if spread is None or spread.axis > PRECISE_OUTER_SPREAD_RAD:
+        return why
+    return _agreement_reason("outer", own.normal, fit.pose.normal, PRECISE_OUTER_AGREEMENT_RAD)
 
 
 def _faint_outer_fit(ref_o: Refined, ref_i: Refined, camera: CameraModel, recipe: Recipe,

@@ -7,12 +7,15 @@ import pinocchio as pin
 import pytest
 
 from motion.pose import frame_with_z
-from vision.circle_pose import CirclePose, PoseSpread, fit_concentric, plane_basis
-from vision.detect import _strong_fit_reason
-from vision.ellipse import Ellipse
+from vision.circle_pose import CirclePose, ConcentricFit, PoseSpread, choose_by_hint, circle_poses, fit_concentric, \
+    plane_basis, pose_spread
+from vision.detect import PRECISE_OUTER_SPREAD_RAD, _strong_fit_reason
+from vision.ellipse import Ellipse, ellipse_from_conic
+from vision.fits import fit_direct, fit_geometric
 from vision.gating import (MIN_IN_IMAGE, Accepted, across_and_along, axis_reason, border_shape_reason, distinct_cores,
                            fit_reason, on_arcs, scatter_reason, seen_support, select_one, shape_reason, spread_reason)
 from vision.recipes import builtin_recipe
+from vision.refine import Refined
 
 PAPER = builtin_recipe("paper")
 
@@ -172,5 +175,35 @@ def test_a_fit_pinned_by_stray_points_or_tilted_off_the_outer_border_is_doubted(
         why = _strong_fit_reason([(pts, r)], fit, K_TEST, None)
         assert (why is not None and "scattered" in why) == doubted, why
     fit = fit_concentric([(full, r)], K_TEST, truth)
-    assert _strong_fit_reason([(full, r)], fit, K_TEST, truth.normal) is None
-    assert "outer border's own axis" in _strong_fit_reason([(full, r)], fit, K_TEST, tilted.normal)
+    outer = _refined(full)
+    assert _strong_fit_reason([(full, r)], fit, K_TEST, (outer, truth)) is None
+    assert "outer border's own axis" in _strong_fit_reason([(full, r)], fit, K_TEST, (outer, tilted))
+
+
+def _refined(pts):
+    """A refined border of edge points ``pts`` (N, 2) ideal px: their geometric ellipse fit."""
+    ellipse, rms = fit_geometric(pts, ellipse_from_conic(fit_direct(pts)))
+    return Refined(ellipse, ellipse, rms, 1.0, 10.0, pts)
+
+
+def _tilted(pose, deg):
+    """``pose`` with its normal turned by ``deg`` about an axis across it."""
+    x, _ = plane_basis(pose.normal)
+    t = np.deg2rad(deg)
+    return CirclePose(pose.center, np.cos(t) * pose.normal + np.sin(t) * x)
+
+
+def test_a_precise_outer_border_may_lie_further_off_the_two_borders_fit_its_pose_is_on():
+    rng = np.random.default_rng(11)
+    truth = CirclePose(np.array([0.01, -0.02, 0.5]), np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0]))
+    r = 0.0425
+    full = _circle_px(truth, r, np.deg2rad(np.arange(0.0, 360.0, 1.0))) + rng.normal(0, 0.15, (360, 2))
+    short = _circle_px(truth, r, np.deg2rad(np.arange(-40.0, 40.0, 1.0))) + rng.normal(0, 0.5, (80, 2))
+    for pts, precise in ((full, True), (short, False)):
+        outer = _refined(pts)
+        own, _, _ = choose_by_hint(circle_poses(outer.ideal, K_TEST, r), truth.normal)
+        assert (pose_spread(outer.ideal, outer.cov, K_TEST, r, own).axis <= PRECISE_OUTER_SPREAD_RAD) == precise
+        for deg, agrees in ((1.0, True), (1.5, precise), (2.5, False)):  # the two borders' fit tilted off it
+            fit = ConcentricFit(_tilted(own, deg), 0.2, PoseSpread(np.deg2rad(0.2), 1e-4, 1e-3))
+            why = _strong_fit_reason([(pts, r)], fit, K_TEST, (outer, own))
+            assert (why is None) == agrees, (precise, deg, why)
