@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 
 from motion.pose import frame_with_z
-from vision.circle_pose import CirclePose, ConcentricFit, PoseSpread, choose_by_hint, circle_poses, fit_concentric, \
-    plane_basis, pose_spread
+from vision.circle_pose import (CirclePose, ConcentricFit, PoseSpread, choose_by_hint, circle_poses, fit_concentric,
+                                plane_basis, pose_spread)
 from vision.detect import PRECISE_OUTER_SPREAD_RAD, _strong_fit_reason
 from vision.ellipse import Ellipse, ellipse_from_conic
 from vision.fits import fit_direct, fit_geometric
