@@ -16,8 +16,10 @@ the lit tube wall (beside the wall the dark inside's outline is the wall's far e
 border), and becomes the image ellipse (distorted px) of that circle, for faint borders followed by
 its concentric partner as the outer border. The vote needs no particular part of a border, so a
 border hidden on half its perimeter (the envelope's inner border beside the lit tube wall) still has
-its centre. Where no circle covered enough for a core in full view gives a candidate, less covered
-ones do (a core hidden in part by an occluder or the frame's edge); not beside such a candidate,
+its centre. A circle partly out of the camera's frame is covered over its part in the frame, as a
+refined border's edge support is (:func:`vision.gating.seen_support`): no point can show the rest.
+Where no circle covered enough for a core in full view gives a candidate, less covered ones do (a
+core hidden in part by an occluder or the frame's edge); not beside such a candidate,
 where the less covered circle is the tube's far rim inside the inner border. The hint only shapes
 the start: the candidate is refined on the image like any other.
 
@@ -38,7 +40,7 @@ from vision.border import clear_of_wall, partner_ellipse
 from vision.circle_pose import CirclePose, plane_basis
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
-from vision.gating import border_shape_reason
+from vision.gating import MIN_IN_IMAGE, border_shape_reason
 from vision.recipes import Recipe
 
 MAX_POINTS = 3000        # edge points voting (random subsample), working-copy px
@@ -49,13 +51,17 @@ MAX_POINTS_STRONG, VOTERS_STRONG = 1000, 500  # the same for strong borders (pap
 VOTE_STEP = 2            # px between the radii a point votes at (each line of votes still crosses the centre's bin)
 PEAKS = 3                # centre peaks examined, best first
 RADIAL_COS = np.cos(np.deg2rad(12.0))  # a point counts for a circle when its normal is this close to radial
-MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover
+MIN_COVERAGE = 0.3       # share of a circle's perimeter its points must cover (of its part in the frame, when
+                         # at least gating.MIN_IN_IMAGE of it is there: a core partly out of frame shows only that)
 MIN_COVERAGE_HIDDEN = 0.2  # ... when no circle of the view gives a candidate so: a core hidden in part (by an
                            # occluder or the frame's edge). The core's inner border in the 1300 envelope views
                            # of 13 sets: 8 circles below MIN_COVERAGE, 6 of them at 0.2 or more (the others
                            # 0.134, 0.199). Taken where a better covered circle gave candidates, it lets in
                            # the tube's far rim inside the inner border (0.22-0.25), whose candidates' poses
                            # differ from the border's by more than one core's spread (11/293, 20/125)
+FRAME_SAMPLES = 36       # points round a circle for the share of it in the frame: steps of 0.03, a tenth of
+                         # MIN_COVERAGE (72 gave the same outcomes over the 3900 views of 13 sets, two empty
+                         # views' reasons aside, at 1.5x the cost: 2.5 against 1.7 ms an envelope view's vote)
 NESTED = 2               # circles kept about one centre peak, each inside the last
 CENTRE_SEARCH_PX = 4    # a peak's circle centred within this of it (px of the turned view)
 INLIER_PX = 1.5         # a circle's points (its least-squares fit's) within this of it, px of the turned view
@@ -102,12 +108,14 @@ def centre_votes(pts: np.ndarray, normal: np.ndarray, radii: np.ndarray, shape: 
     return np.bincount(np.concatenate(bins), minlength=h * w).reshape(h, w).astype(np.float32)  # counts: exact
 
 
-def best_circle(pts: np.ndarray, normal: np.ndarray, centre: np.ndarray, radii: np.ndarray, density: float
-                ) -> tuple[np.ndarray, float, float]:
+def best_circle(pts: np.ndarray, normal: np.ndarray, centre: np.ndarray, radii: np.ndarray, density: float,
+                shown: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
     """The circle that the radially facing points of ``pts`` (N, 2) px (unit ``normal`` (N, 2)) cover
     most, its centre within :data:`CENTRE_SEARCH_PX` of ``centre`` (2,) on a 2 px grid (the fit that
     follows settles it) and its radius one of ``radii`` (R,) px, 1 px apart: centre (2,), radius and
-    the share of its perimeter covered (at ``density`` points per px of edge, +- 1 px)."""
+    the share of its perimeter covered (at ``density`` points per px of edge, +- 1 px); of the part of
+    it in the camera's frame, ``shown`` (R,) (:func:`frame_shares` about ``centre``; None: all), where
+    that is at least :data:`vision.gating.MIN_IN_IMAGE` (as the refined border's support is counted)."""
     g = np.arange(-CENTRE_SEARCH_PX, CENTRE_SEARCH_PX + 1.0, 2.0)
     offsets = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
     near = np.hypot(*(pts - centre).T) <= radii[-1] + CENTRE_SEARCH_PX + 2.0
@@ -123,9 +131,25 @@ def best_circle(pts: np.ndarray, normal: np.ndarray, centre: np.ndarray, radii: 
     window = hist.copy()
     window[:, 1:] += hist[:, :-1]
     window[:, :-1] += hist[:, 1:]
-    coverage = window / (2.0 * np.pi * radii * density)
+    in_frame = np.ones(len(radii)) if shown is None else np.where(shown >= MIN_IN_IMAGE, shown, 1.0)
+    coverage = window / (2.0 * np.pi * radii * density * in_frame)
     c, k = np.unravel_index(int(np.argmax(coverage)), coverage.shape)
     return centre + offsets[c], float(radii[k]), float(coverage[c, k])
+
+
+def frame_shares(centre: np.ndarray, radii: np.ndarray, H: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """The share (R,) of each circle about ``centre`` (2,) of ``radii`` (R,), px of the turned view
+    (``H`` (3, 3): the homography to it from ideal full-resolution px, :func:`hinted_view`), whose image
+    lies in the camera's frame (distorted px; :data:`FRAME_SAMPLES` points round each)."""
+    t = np.linspace(0.0, 2.0 * np.pi, FRAME_SAMPLES, endpoint=False)
+    ring = (centre + radii[:, None, None] * np.stack([np.cos(t), np.sin(t)], axis=-1)).reshape(-1, 2)  # (R S, 2)
+    to_camera = np.linalg.inv(camera.K) @ np.linalg.inv(H)  # turned-view px to the camera's rays
+    rays = np.column_stack([ring, np.ones(len(ring))]) @ to_camera.T
+    ahead = rays[:, 2] > 0  # a turned-view point whose ray points behind the camera is no image point
+    px = camera.project(np.where(ahead[:, None], rays, 1.0))
+    inside = ahead & (px[:, 0] >= 0) & (px[:, 0] <= camera.width - 1) & (px[:, 1] >= 0)
+    inside &= px[:, 1] <= camera.height - 1
+    return inside.reshape(len(radii), FRAME_SAMPLES).mean(axis=1)
 
 
 def fit_circle(pts: np.ndarray, centre: np.ndarray, radius: float, iterations: int = 5
@@ -225,7 +249,8 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
         peak = np.array([ix + 0.5, iy + 0.5]) + origin
         stretch = np.linalg.norm(_ray(peak, fv, pp))  # 1 / cos of its ray's angle to the hint
         sizes = radii[(radii >= r_lo * stretch) & (radii <= r_hi_axis * stretch)]
-        circles = _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio, MIN_COVERAGE_HIDDEN)
+        circles = _nested_circles(q, normal, peak, sizes, density, recipe.radius_ratio, MIN_COVERAGE_HIDDEN,
+                                  frame_shares(peak, sizes, H, camera))
         for k, (centre, rho, coverage) in enumerate(circles):
             full_view = all(c[2] >= MIN_COVERAGE for c in circles[:k + 1])  # as the nesting at MIN_COVERAGE finds it
             circle = _clear_circle(q, normal, ideal, centre, rho, R, camera.K, hint, fv, pp, recipe.both_borders)
@@ -246,18 +271,21 @@ def hinted_candidates(work: WorkImage, recipe: Recipe, camera: CameraModel, hint
 
 
 def _nested_circles(pts: np.ndarray, normal: np.ndarray, peak: np.ndarray, sizes: np.ndarray, density: float,
-                    ratio: float, min_coverage: float = MIN_COVERAGE) -> list[tuple[np.ndarray, float, float]]:
+                    ratio: float, min_coverage: float = MIN_COVERAGE, shown: np.ndarray | None = None
+                    ) -> list[tuple[np.ndarray, float, float]]:
     """The circles about a centre ``peak`` (2,) px covered by at least ``min_coverage`` of their
     perimeter (:func:`best_circle` of ``pts`` (N, 2) px, unit ``normal`` (N, 2), radii ``sizes`` (R,)
-    px, ``density``): the best covered, then the best covered of the radii inside ``ratio`` (the
+    px, ``density``, the share ``shown`` (R,) of each in the frame or None), coverage counted over the part
+    in the frame: the best covered, then the best covered of the radii inside ``ratio`` (the
     core's inner to outer radius) times it, up to :data:`NESTED` circles, each (centre (2,), radius,
     coverage). A circle concentric with the core and outside it (the winding's outer edge, whole
     round a dark reel) may be covered better than the dark hole's border, which lies inside."""
     circles = []
     while len(sizes) >= 3 and len(circles) < NESTED:
-        centre, rho, coverage = best_circle(pts, normal, peak, sizes, density)
+        centre, rho, coverage = best_circle(pts, normal, peak, sizes, density, shown)
         if coverage < min_coverage:
             break
         circles.append((centre, rho, coverage))
-        sizes = sizes[sizes < ratio * rho]
+        inside = sizes < ratio * rho
+        sizes, shown = sizes[inside], None if shown is None else shown[inside]
     return circles

@@ -367,6 +367,39 @@ def test_hint_vote_leaves_out_less_covered_circles_beside_one_covered_as_a_core_
     assert any(_off(c, inner.axes_scaled(0.85)) < 6.0 for c in hinted_candidates(work, recipe, MODEL, hint))
 
 
+@pytest.mark.parametrize("x", [0.0, 0.16, 0.3])
+def test_hint_vote_frame_share_is_the_share_of_the_circle_the_frame_holds(x):
+    # the inner border of a core in the frame, half out of it at the right edge, and wholly out
+    truth = _view(0.55, 25.0, 1.2, (x, 0.01))
+    hint, centre = truth.rotation[:, 2], truth.translation
+    radius = 0.077 / 2
+    _, H = hint_hough.hinted_view(MODEL, hint, 0.25)
+    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    px = MODEL.project((truth.rotation @ np.vstack([radius * np.cos(t), radius * np.sin(t), 0 * t])).T + centre)
+    shown = np.mean((px[:, 0] >= 0) & (px[:, 0] <= MODEL.width - 1) & (px[:, 1] >= 0) & (px[:, 1] <= MODEL.height - 1))
+    # in the turned view the border is a circle: its centre's image and its radius at the centre's depth
+    at = hint_hough._map(H, (MODEL.K @ centre / centre[2])[None, :2])[0]
+    rho = 0.25 * MODEL.K[0, 0] * radius / (hint @ centre)
+    assert abs(hint_hough.frame_shares(at, np.array([rho]), H, MODEL)[0] - shown) <= 1.5 / hint_hough.FRAME_SAMPLES
+    assert (x == 0.16) == (0.3 < shown < 0.7)  # the three cases are what they say
+
+
+def test_hint_vote_counts_a_circle_partly_out_of_frame_over_its_part_in_the_frame(monkeypatch):
+    # the core's centre near the right edge of the frame (the lit wall's side out of it) and its inner
+    # border hidden on a third of its half in the frame: under a fifth of its whole perimeter shows (less
+    # than MIN_COVERAGE_HIDDEN), over a third of its part in the frame (more than MIN_COVERAGE)
+    truth = _view(0.55, 15.0, 1.2, (0.16, 0.01))
+    image = draw_core(truth, np.random.default_rng(5), levels=(12, 110, 110))
+    inner = _border(truth, 0.077)
+    _fill_sector(image, inner, 140.0, 260.0, 110)
+    work, recipe, hint = WorkImage.of(image), builtin_recipe("envelope"), _hint_off(truth)
+    cands = hinted_candidates(work, recipe, MODEL, hint)
+    window = np.clip(0.4 * cands[0].annulus_px(recipe.radius_ratio), 2.0, 15.0)  # detect's first refinement's
+    assert _off(cands[0], inner) < window
+    monkeypatch.setattr(hint_hough, "frame_shares", lambda centre, radii, H, camera: np.ones(len(radii)))
+    assert hinted_candidates(work, recipe, MODEL, hint) == []
+
+
 def test_hint_vote_takes_no_votes_from_views_more_oblique_than_the_recipe_allows(scene):
     # a hint 75 deg off the view: every ray is far more oblique to it than an aspect ratio of 0.7 allows
     _, image = scene
