@@ -223,7 +223,7 @@ GN_MAX_ITERATIONS = 30
 GN_TOL = 1e-8            # relative cost decrease or scaled step below which the fit has converged
 
 
-def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
+def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float, predict: bool = True
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Minimise ``sum(rho(r(p)^2))`` from ``p = 0`` with the soft-L1 loss
     ``rho(z) = 2 f^2 (sqrt(1 + z / f^2) - 1)``, by iteratively reweighted Gauss-Newton.
@@ -231,7 +231,13 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
     ``residuals(p)`` gives ``r`` (M,) and its Jacobian (M, npar). A step that raises the cost is
     halved, and one that cannot lower it ends the fit. Converged when the cost falls by less than
     :data:`GN_TOL` of itself or the step, in units of ``x_scale`` (npar,: the parameters' typical
-    sizes), is below :data:`GN_TOL` of the parameters' (scipy's ``ftol`` and ``xtol``). Returns
+    sizes), is below :data:`GN_TOL` of the parameters' (scipy's ``ftol`` and ``xtol``), or, with
+    ``predict``, when the next step would lower the cost by less than :data:`GN_TOL` of itself:
+    reweighted, the fit converges linearly, each fall about the last one times its ratio to the one
+    before (over the paper and tag views of seed 2026 that ratio was 0.02 at the median, 0.42 at
+    most), so the step the last two falls predict below that is not taken while that ratio is at most
+    a half (the falls left then sum to at most the last one: the fit stops within 2 GN_TOL of the cost
+    it would stop at). That saves one residual evaluation of the five or six a fit makes. Returns
     the solution (npar,), its raw residuals (M,) and the Jacobian scaled as scipy's
     ``least_squares`` reports it for this loss (rows times ``(1 + r^2 / f^2)^(-3/4)``, so that
     ``J^T J`` is the Gauss-Newton Hessian of the cost), or None when it does not converge.
@@ -246,6 +252,7 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
     r, J = residuals(p)
     w = root(r)
     c0 = float(np.sum(w - 1.0))
+    fall_before = None  # the last step's fall of the cost
     for _ in range(GN_MAX_ITERATIONS):
         Jw = J / w[:, None]  # rows times rho'(r^2)
         try:
@@ -262,8 +269,11 @@ def _robust_gauss_newton(residuals, x_scale: np.ndarray, f_scale: float
         else:
             return result(p, r, J)  # no step lowers the cost: at the minimum
         small_step = np.linalg.norm(step / x_scale) <= GN_TOL * (GN_TOL + np.linalg.norm(p / x_scale))
-        small_fall = c0 - c_new <= GN_TOL * c_new
-        p, r, J, w, c0 = p + step, r_new, J_new, w_new, c_new
+        fall = c0 - c_new
+        predicted = (predict and fall_before is not None and 2.0 * fall <= fall_before
+                     and fall * fall <= GN_TOL * c_new * fall_before)
+        small_fall = fall <= GN_TOL * c_new or predicted
+        p, r, J, w, c0, fall_before = p + step, r_new, J_new, w_new, c_new, fall
         if small_step or small_fall:
             return result(p, r, J)
     return None
@@ -304,8 +314,12 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
 
     Minimises the first-order geometric distances of all points to the circles' images over the
     centre (3) and the normal (2, a small rotation of the start's), with a soft-L1 loss so stray
-    points count little (:func:`_robust_gauss_newton`); the spread is Gauss-Newton's covariance at
-    the solution.
+    points count little (:func:`_robust_gauss_newton`, the step the last falls predict too small not
+    taken where no radius is free and the circles share one plane: a free radius against the
+    distance, or a far rim's short arc against the axis, leaves the cost flat along one direction,
+    where its fall does not tell how far the minimum is: stopped a step earlier there, 40 of seed
+    2026's envelope poses moved, by up to 0.6 mm along the view); the spread is Gauss-Newton's
+    covariance at the solution.
     """
     n0 = start.normal
     e1, e2 = plane_basis(n0)
@@ -352,7 +366,7 @@ def fit_concentric(borders: list[tuple[np.ndarray, float]], K: np.ndarray, start
         return np.concatenate([r for r, _ in parts]), np.concatenate([j for _, j in parts])
 
     sol = _robust_gauss_newton(residuals, np.array([1e-3, 1e-3, 1.0, 1.0, 1.0, 1e-3][first:npar]),
-                               SOFT_L1_SCALE_PX)
+                               SOFT_L1_SCALE_PX, predict=free is None and depths is None)
     if sol is None:
         return None
     q, r, J_fitted = sol

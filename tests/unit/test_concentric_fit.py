@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from vision import circle_pose
 from vision.circle_pose import CirclePose, _circles_sampson, fit_concentric, ring_points
 
 K = np.array([[3486.0, 0.0, 1032.0], [0.0, 3486.0, 772.0], [0.0, 0.0, 1.0]])
@@ -65,3 +66,34 @@ def test_fit_with_the_normal_kept_fits_the_centre_only():
     assert np.linalg.norm(kept.pose.center - truth.center) < np.linalg.norm(start.center - truth.center)
     free = fit_concentric(borders, K, start)
     assert np.degrees(np.arccos(min(1.0, free.pose.normal @ n))) < 0.2
+
+
+def test_gauss_newton_stops_where_the_next_step_would_not_lower_the_cost(monkeypatch):
+    # a linear model with outliers: the reweighted fit converges linearly, and the step after the one
+    # whose fall, by the last two, predicts a next fall below GN_TOL of the cost is not taken
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(400, 3))
+    y = A @ np.array([0.3, -1.2, 2.0]) + rng.normal(0.0, 0.2, 400)
+    y[:40] += rng.normal(0.0, 5.0, 40)  # outliers: the reweighting matters
+    calls = []
+
+    def cost(q):  # the soft-L1 cost the fit minimises
+        return np.sum(np.sqrt(1.0 + ((A @ q - y) / 0.7) ** 2) - 1.0)
+
+    def residuals(p):
+        calls.append(p.copy())
+        return A @ p - y, A
+
+    p, _, _ = circle_pose._robust_gauss_newton(residuals, np.ones(3), 0.7)
+    made = len(calls)
+    tol, calls[:] = circle_pose.GN_TOL, []
+    monkeypatch.setattr(circle_pose, "GN_TOL", 1e-14)  # the same fit to a far tighter tolerance: the minimum
+    best, _, _ = circle_pose._robust_gauss_newton(residuals, np.ones(3), 0.7)
+    assert cost(p) - cost(best) <= tol * cost(best)
+    falls = -np.diff([cost(q) for q in calls])  # the tight fit's falls, step by step
+    plain = 1 + next(k for k, f in enumerate(falls, 1) if f <= tol * cost(calls[k]))  # evaluations by the fall alone
+    assert made < plain
+    monkeypatch.setattr(circle_pose, "GN_TOL", tol)
+    calls[:] = []
+    circle_pose._robust_gauss_newton(residuals, np.ones(3), 0.7, predict=False)  # (a free radius, a far rim)
+    assert len(calls) == plain
