@@ -24,7 +24,7 @@ import numpy as np
 from calibration.camera_info import CameraModel
 from vision.circle_pose import CirclePose, on_plane, ring_points
 from vision.ellipse import Ellipse, ellipse_from_conic
-from vision.fits import fit_direct, median
+from vision.fits import fit_direct, median, percentile
 from vision.refine import Refined, edge_profiles
 from vision.tube import FACE_BAND, WINDING_RADIUS, face_seen, wall_depth, winding_clear
 
@@ -146,6 +146,15 @@ def median_of_three(rows: np.ndarray) -> np.ndarray:
     return np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
 
 
+def finite_median_of_three(rows: np.ndarray) -> np.ndarray:
+    """``numpy.nanmedian(rows, axis=0)`` of ``rows`` (3, n): each column's median of its finite values (the
+    middle one, the mean of two, or the one), NaN where none is, to the last bit, from one sort of the
+    columns (NaN sorts last; numpy.nanmedian's masked median costs some 0.45 ms on 180 columns, this 0.03 ms)."""
+    srt = np.sort(rows, axis=0)
+    finite = np.isfinite(srt).sum(axis=0)
+    return np.where(finite == 3, srt[1], np.where(finite == 2, (srt[0] + srt[1]) / 2, srt[0]))
+
+
 def dark_hole_share(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float,
                     ratio: float, thickness: float, strong: bool = False) -> tuple[float | None, bool]:
     """Share of the hole samples looking deep into the tube that are dark (see :func:`hole_reason`; None:
@@ -251,10 +260,9 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     gap = outer_radius - ri
     annulus = _ring_samples(image, pose, ri + gap * np.array([0.4, 0.5, 0.6]), camera)
     winding = _ring_samples(image, pose, outer_radius * np.array([1.15, 1.25, 1.35]), camera)
-    seen = np.isfinite(annulus).any(axis=0)
-    per_angle = np.full(annulus.shape[1], np.nan)
-    per_angle[seen] = np.nanmedian(annulus[:, seen], axis=0)
-    clear = seen & (per_angle >= COVERED * (np.nanmedian(per_angle) if seen.any() else np.inf))
+    per_angle = finite_median_of_three(annulus)  # NaN where no ring is in the image
+    seen = np.isfinite(per_angle)
+    clear = seen & (per_angle >= COVERED * (median(per_angle[seen]) if seen.any() else np.inf))
     band = median_of_three(winding)  # per angle (NaN outside the image)
     if winding_seen:
         clear &= face_seen(band)
@@ -280,7 +288,7 @@ def _winding_ratio(annulus: np.ndarray, winding: np.ndarray) -> tuple[float | No
     samples (k, n) (NaN outside the image)."""
     if np.isfinite(annulus).sum() < 90 or np.isfinite(winding).sum() < 90:
         return None, np.nan, np.nan
-    dark_fifth, face = float(np.nanpercentile(winding, 20)), float(np.nanmedian(annulus))
+    dark_fifth, face = float(percentile(winding[np.isfinite(winding)], 20)), median(annulus[np.isfinite(annulus)])
     return dark_fifth / max(face, 1.0), dark_fifth, face
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vision.border import (COVERED_STRONG, MAX_OCCLUDED_WINDING, _ring_samples, annulus_reason, border_evidence,
-                           covered_angles, dark_hole_share, hole_reason, median_of_three, partner_ellipse,
-                           winding_occluder, winding_reason)
+                           covered_angles, dark_hole_share, finite_median_of_three, hole_reason, median_of_three,
+                           partner_ellipse, winding_occluder, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -390,3 +390,14 @@ def test_median_of_three_is_numpys_median_of_each_column_nan_where_one_is():
     rows[rng.random((3, 500)) < 0.05] = np.nan
     assert np.array_equal(median_of_three(rows), np.median(rows, axis=0), equal_nan=True)
     assert np.isnan(median_of_three(rows)).sum() == np.isnan(rows).any(axis=0).sum() > 0
+
+
+def test_finite_median_of_three_is_numpys_nanmedian_of_each_column():
+    rng = np.random.default_rng(3)
+    rows = rng.integers(0, 6, (3, 2000)).astype(float) + rng.choice([0.0, 0.25, 0.5], (3, 2000))  # ties too
+    rows[rng.random((3, 2000)) < 0.4] = np.nan  # columns with 3, 2, 1 and no finite values
+    counts = np.isfinite(rows).sum(axis=0)
+    assert set(counts.tolist()) == {0, 1, 2, 3}
+    seen = counts > 0
+    mine = finite_median_of_three(rows)
+    assert np.array_equal(mine[seen], np.nanmedian(rows[:, seen], axis=0)) and np.isnan(mine[~seen]).all()
