@@ -432,3 +432,43 @@ def test_hint_vote_keeps_the_circle_inside_a_better_covered_one_about_the_same_c
     assert len(circles) == 2
     assert abs(circles[0][1] - 120.0) <= 1.0 and abs(circles[1][1] - 40.0) <= 1.0
     assert circles[0][2] > circles[1][2] >= MIN_COVERAGE
+
+
+def test_a_winding_edge_darker_outside_is_refused_for_its_polarity_before_its_border_is_sought(monkeypatch):
+    # the wound face's outer edge against a dark background, no partner edge either side of it: its
+    # polarity refuses it before the partners' edges, the far rim and (the hint picking the solution,
+    # 20 deg of tilt) the tube's inside are looked at (those would only say the border cannot be told)
+    import vision.detect as detect
+    truth = _view(0.7, 20.0, 0.3, (0.0, 0.01))
+    image = draw_core(truth, np.random.default_rng(9), levels=(12, 90, 190)).astype(np.float32)
+    rim = _border(truth, 1.6 * 0.085)
+    mask = np.zeros(image.shape, np.uint8)
+    cv2.ellipse(mask, (rim.center_px, rim.axes_px, rim.angle_deg), 255, -1)
+    image[mask == 0] = 20.0
+    looked = []
+    for name in ("border_evidence", "border_by_far_rim", "tube_choice"):
+        monkeypatch.setattr(detect, name, lambda *a, _f=getattr(detect, name), _n=name, **k: looked.append(_n) or _f(*a, **k))
+    seen = []
+    a, why = detect.evaluate_candidate(rim, "contour", image, MODEL, builtin_recipe("paper"), truth.rotation[:, 2],
+                                       seen)
+    assert a is None and "darker outside than inside" in why and not seen and not looked
+
+
+def test_hint_settled_pose_is_choose_poses_pick_whatever_the_tube_says():
+    from vision.circle_pose import CirclePose
+    from vision.detect import choose_pose, hint_settled_pose
+    rec = builtin_recipe("tags")  # hint good to 2.5 deg: it picks between solutions over 5 deg apart
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = rng.normal(size=(2, 3))
+        n[:, 2] = np.abs(n[:, 2]) + rng.uniform(0.0, 40.0)  # from near-frontal pairs to ones far apart
+        poses = tuple(CirclePose(np.array([0.0, 0.0, 0.7]), v / np.linalg.norm(v)) for v in n)
+        hint = poses[int(rng.integers(2))].normal + rng.normal(scale=0.02, size=3)
+        for h in (hint, None):
+            settled = hint_settled_pose(poses, h, rec)
+            picks = [choose_pose(poses, h, rec, tube) for tube in (None, 0, 1)]
+            if settled is None:  # the tube may change the pick (or there is no hint to pick)
+                assert h is None or len({id(p) for p, _, _ in picks}) > 1
+            else:  # the tube can only refuse it
+                assert all(p is settled or (p is None and why) for p, why, _ in picks)
+                assert picks[0][0] is settled
