@@ -248,9 +248,9 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     outer edge against a dark background has the core's shape but not its polarity. That is checked
     once the pose's solution is chosen (a pose the view cannot decide says so, for any method), before
     the partners' edges and the far rim are looked at: over the tag views of seeds 2026 and 7 the 46
-    such edges (some twice the core, no partner edge, no far rim) took 6 ms each, not 10. Where the
-    axis hint picks the solution (:func:`hint_settled_pose`), the tube's inside, which can then only
-    refuse the pick, is read once the border is told.
+    such edges (some twice the core, no partner edge, no far rim) took 6 ms each, some 9.5 before.
+    Where the axis hint picks the solution (:func:`hint_settled_pose`), the tube's inside, which can
+    then only refuse the pick, is read once the border is told.
 
     Once the candidate's border is known, its concentric partner (the annulus's other border) is
     refined too where it shows, and the pose is fitted to both borders' points at once (two

@@ -447,7 +447,8 @@ def test_a_winding_edge_darker_outside_is_refused_for_its_polarity_before_its_bo
     image[mask == 0] = 20.0
     looked = []
     for name in ("border_evidence", "border_by_far_rim", "tube_choice"):
-        monkeypatch.setattr(detect, name, lambda *a, _f=getattr(detect, name), _n=name, **k: looked.append(_n) or _f(*a, **k))
+        monkeypatch.setattr(detect, name,
+                            lambda *a, _f=getattr(detect, name), _n=name, **k: looked.append(_n) or _f(*a, **k))
     seen = []
     a, why = detect.evaluate_candidate(rim, "contour", image, MODEL, builtin_recipe("paper"), truth.rotation[:, 2],
                                        seen)
