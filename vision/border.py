@@ -238,7 +238,15 @@ def hole_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_
 def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
                    lo: float | None, hi: float | None, winding_seen: bool = False,
                    one_occluder: bool = False) -> str | None:
-    """Why the winding round the core does not look like this reel type's, or None.
+    """Why the winding round the core does not look like this reel type's, or None (:func:`winding_look`)."""
+    return winding_look(image, camera, pose, outer_radius, ratio, lo, hi, winding_seen, one_occluder)[0]
+
+
+def winding_look(image: np.ndarray, camera: CameraModel, pose: CirclePose, outer_radius: float, ratio: float,
+                 lo: float | None, hi: float | None, winding_seen: bool = False,
+                 one_occluder: bool = False) -> tuple[str | None, bool]:
+    """Why the winding round the core does not look like this reel type's, or None, and whether it
+    passes ``hi`` only as a streaky winding (see below: weaker evidence of the reel type).
 
     The darker fifth of a band of winding just outside the core (1.15 to 1.35 outer radii) over
     the annulus's median brightness must lie in ``[lo, hi]`` (either may be None). Angles where the
@@ -253,9 +261,14 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
     ``one_occluder``, where ``lo`` fails only because one dark occluder lies over the band alone (a
     post, a strap or its shadow beside the core: :func:`winding_occluder`), ``lo`` is checked on the
     angles clear of it (``hi`` still on all).
+
+    A streaky winding (a film's radial specular streaks: at least :data:`STREAKY_MIN_SHARE` of the
+    band's angles brighter than :data:`vision.tube.FACE_BAND` above its median, :func:`bright_angles`)
+    passes ``hi`` up to :data:`STREAKY_WINDING_MAX`: its highlights may lift the darker fifth past
+    ``hi``, and the paper's evenly lit winding never shows them.
     """
     if lo is None and hi is None:
-        return None
+        return None, False
     ri = ratio * outer_radius
     gap = outer_radius - ri
     annulus = _ring_samples(image, pose, ri + gap * np.array([0.4, 0.5, 0.6]), camera)
@@ -268,7 +281,7 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
         clear &= face_seen(band)
     r, dark_fifth, face = _winding_ratio(annulus[:, clear], winding[:, clear])
     if r is None:
-        return "too little of the winding in the image to tell the reel type"
+        return "too little of the winding in the image to tell the reel type", False
     clipped = dark_fifth >= SATURATED
     r_lo = r
     if one_occluder and lo is not None and r < lo:
@@ -276,10 +289,16 @@ def winding_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, out
         if occluded is not None:
             r_clear = _winding_ratio(annulus[:, clear & ~occluded], winding[:, clear & ~occluded])[0]
             r_lo = r if r_clear is None else r_clear
+    streaky = False
+    if hi is not None and hi < r <= STREAKY_WINDING_MAX and not clipped:
+        ok = clear & np.isfinite(band)
+        streaky = bool(np.mean(bright_angles(band, ok)[ok]) >= STREAKY_MIN_SHARE)
+        if streaky:
+            hi = STREAKY_WINDING_MAX  # a film's streaks lift its darker fifth
     if (lo is not None and r_lo < lo and not (clipped and face < SATURATED)) or (hi is not None and (r > hi or clipped)):
         bound = "at least " if clipped else ""
-        return f"the winding does not look like this reel type's (brightness ratio {bound}{r:.2f})"
-    return None
+        return f"the winding does not look like this reel type's (brightness ratio {bound}{r:.2f})", False
+    return None, streaky
 
 
 def _winding_ratio(annulus: np.ndarray, winding: np.ndarray) -> tuple[float | None, float, float]:
@@ -290,6 +309,29 @@ def _winding_ratio(annulus: np.ndarray, winding: np.ndarray) -> tuple[float | No
         return None, np.nan, np.nan
     dark_fifth, face = float(percentile(winding[np.isfinite(winding)], 20)), median(annulus[np.isfinite(annulus)])
     return dark_fifth / max(face, 1.0), dark_fifth, face
+
+
+STREAKY_MIN_SHARE = 0.1     # of the winding band's angles bright (:func:`bright_angles`): a streaky film. At the
+                            # winding check over 13 benchmark sets (4175 candidates) the true envelope cores over
+                            # the envelope's ratio limit (1.25-1.50, 45 of them) had 0.24-0.45 of them, every
+                            # paper winding (1247 paper views' true cores, 58 paper neighbours taken in envelope
+                            # views) at most 0.017 (3 of 180 angles, seed 13's paper view 252)
+STREAKY_WINDING_MAX = 1.6   # the ratio a streaky winding may reach: true envelope cores up to 1.50 (seed 17's
+                            # view 287), the paper neighbours taken in envelope views from 1.73
+
+
+def bright_angles(band: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Which angles of the winding band ``band`` (n,) (per-angle brightness, NaN outside the image) are
+    brighter than :data:`vision.tube.FACE_BAND` above the median of the angles ``ok`` (n,) bool (to judge;
+    all False where none is): a film's specular streaks, which an evenly lit paper winding lacks.
+
+    Returns
+    -------
+    ndarray (n,) bool
+    """
+    if not ok.any():
+        return np.zeros_like(ok)
+    return ok & (np.nan_to_num(band, nan=-np.inf) > (1.0 + FACE_BAND) * median(band[ok]))
 
 
 MAX_OCCLUDED_WINDING = 1 / 3  # of the band's angles one occluder may cover: a post, a strap or a shadow over
@@ -318,7 +360,7 @@ def winding_occluder(band: np.ndarray, clear: np.ndarray) -> np.ndarray | None:
         return None
     mid = median(band[ok])
     dark = ok & (band < (1.0 - FACE_BAND) * mid)
-    if np.any(ok & (band > (1.0 + FACE_BAND) * mid)) or not dark.any() or dark.sum() > MAX_OCCLUDED_WINDING * ok.sum():
+    if bright_angles(band, ok).any() or not dark.any() or dark.sum() > MAX_OCCLUDED_WINDING * ok.sum():
         return None
     d = np.roll(dark, -int(np.argmin(dark)))  # starting at an angle off the occluder
     return dark if int(np.sum(d[1:] & ~d[:-1])) == 1 else None  # the runs' starts

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vision.border import (COVERED_STRONG, MAX_OCCLUDED_WINDING, _ring_samples, annulus_reason, border_evidence,
-                           covered_angles, dark_hole_share, finite_median_of_three, hole_reason, median_of_three,
-                           partner_ellipse, winding_occluder, winding_reason)
+                           bright_angles, covered_angles, dark_hole_share, finite_median_of_three, hole_reason,
+                           median_of_three, partner_ellipse, winding_occluder, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -95,6 +95,38 @@ def test_a_winding_clipped_at_white_cannot_pass_an_upper_ratio(core):
     right = CirclePose(truth.translation, truth.rotation[:, 2])
     bright = np.clip(image * 2.4, 0, 255)
     assert "at least 1.1" in winding_reason(bright, MODEL, right, RO, RATIO, None, 1.25)
+
+
+def _streaky(truth, winding, streak, sectors=8, share=0.3):
+    """A drawn core whose winding is at ``winding`` grey levels but for ``sectors`` radial streaks at
+    ``streak`` over ``share`` of the angles round the core's image centre (a film's specular streaks)."""
+    base = draw_core(truth, np.random.default_rng(7), levels=(12, 90, winding)).astype(np.float32)
+    lit = draw_core(truth, np.random.default_rng(7), levels=(12, 90, streak)).astype(np.float32)
+    cx, cy = MODEL.project(truth.translation[None, :])[0]
+    y, x = np.mgrid[:MODEL.height, :MODEL.width]
+    period = 2 * np.pi / sectors
+    return np.where(np.mod(np.arctan2(y - cy, x - cx), period) < share * period, lit, base)
+
+
+def test_a_streaky_winding_passes_the_upper_ratio_an_even_one_at_its_level_fails(core):
+    """A film's radial streaks over an envelope's limit (darker fifth 1.4 times the annulus, streaks on 30 %
+    of the angles) pass ``hi`` = 1.25; an evenly lit winding at the same darker fifth (paper-like) is refused,
+    and so is a streaky one beyond :data:`STREAKY_WINDING_MAX`."""
+    truth, _ = core
+    right = CirclePose(truth.translation, truth.rotation[:, 2])
+    even = draw_core(truth, np.random.default_rng(7), levels=(12, 90, 126)).astype(np.float32)
+    assert "reel type" in winding_reason(even, MODEL, right, RO, RATIO, None, 1.25)
+    assert winding_reason(_streaky(truth, 126, 220), MODEL, right, RO, RATIO, None, 1.25) is None
+    assert "reel type" in winding_reason(_streaky(truth, 162, 240), MODEL, right, RO, RATIO, None, 1.25)  # 1.8
+
+
+def test_bright_angles_are_those_over_the_band_above_the_median():
+    band = np.full(10, 100.0)
+    band[[2, 3]] = 130.0
+    band[5] = np.nan
+    ok = np.isfinite(band)
+    assert np.flatnonzero(bright_angles(band, ok)).tolist() == [2, 3]
+    assert not bright_angles(band, np.zeros(10, bool)).any()
 
 
 def _strapped(image, truth, width_px=240, level=20):
