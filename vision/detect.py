@@ -56,7 +56,7 @@ from calibration.camera_info import CameraModel
 from cell.errors import InputError
 from motion.pose import frame_with_z
 from vision.border import (ANNULUS_MAX_OFF, ANNULUS_MAX_OFF_STRONG, COVERED, COVERED_STRONG, annulus_reason,
-                           border_evidence, hole_reason, partner_ellipse, winding_reason)
+                           border_evidence, hole_reason, partner_ellipse, winding_look)
 from vision.circle_pose import (CirclePose, ConcentricFit, PoseSpread, choose_by_hint, circle_distances,
                                 circle_poses, fit_concentric, mean_pose, on_plane, pose_spread, separation)
 from vision.contour import contour_candidates, merged_candidates
@@ -481,8 +481,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = annulus_reason(image_f, camera, pose, outer_r, ratio, max_off, covered)
     if why:
         return None, why, faint_fit
-    why = winding_reason(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min, recipe.winding_ratio_max,
-                         one_occluder=True)
+    why, streaky = winding_look(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
+                                recipe.winding_ratio_max, one_occluder=True)
     if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
         return None, why, None
     if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
@@ -494,7 +494,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness, UNSETTLED_FAR_END_SHARE)
     if why:
         return None, why, faint_fit
-    why = spread_reason(spread, recipe)
+    why = spread_reason(spread, recipe, streaky)
     if why:
         return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)

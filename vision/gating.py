@@ -127,12 +127,24 @@ def scatter_reason(moved: float | None, spread) -> str | None:
     return None
 
 
-def spread_reason(spread, recipe: Recipe) -> str | None:
-    """Why the pose is too uncertain (a :class:`vision.circle_pose.PoseSpread` or None), or None."""
+STREAKY_MAX_AXIS_SPREAD_RAD = np.deg2rad(1.0 / 3.0)  # a pose whose winding tells the reel type only by its
+    # streaks (weaker evidence: vision.border.winding_look) must hold the 1 deg success tolerance at 3 sigma. Such
+    # envelope candidates over 13 benchmark sets: accurate ones at 0.01-0.30 deg and one at 0.42 (seed 18's view
+    # 215, whose 0.30 deg candidate is picked), the one 1.1 deg off at 0.41 (seed 17's view 263, dark and blurred);
+    # accurate accepted poses otherwise: 99 % within 0.27 deg
+
+
+def spread_reason(spread, recipe: Recipe, streaky: bool = False) -> str | None:
+    """Why the pose is too uncertain (a :class:`vision.circle_pose.PoseSpread` or None), or None; with
+    ``streaky`` (its winding tells the reel type only by a film's streaks) its axis must be within
+    :data:`STREAKY_MAX_AXIS_SPREAD_RAD` too."""
     if spread is None:
         return "pose uncertainty unknown"
     if spread.axis > np.deg2rad(recipe.max_axis_spread_deg):
         return f"axis uncertain by {np.rad2deg(spread.axis):.2f} deg (limit {recipe.max_axis_spread_deg:.2f})"
+    if streaky and spread.axis > STREAKY_MAX_AXIS_SPREAD_RAD:
+        return (f"axis uncertain by {np.rad2deg(spread.axis):.2f} deg (limit {np.rad2deg(STREAKY_MAX_AXIS_SPREAD_RAD):.2f} "
+                f"where only its streaks tell the winding this reel type's)")
     if spread.lateral > recipe.max_lateral_spread_m:
         return f"position uncertain by {spread.lateral * 1e3:.2f} mm across the view"
     if spread.axial > recipe.max_axial_spread_m:

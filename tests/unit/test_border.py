@@ -7,7 +7,7 @@ import pytest
 
 from vision.border import (COVERED_STRONG, MAX_OCCLUDED_WINDING, _ring_samples, annulus_reason, border_evidence,
                            bright_angles, covered_angles, dark_hole_share, finite_median_of_three, hole_reason,
-                           median_of_three, partner_ellipse, winding_occluder, winding_reason)
+                           median_of_three, partner_ellipse, winding_look, winding_occluder, winding_reason)
 from vision.circle_pose import CirclePose, choose_by_hint, circle_poses, ring_points
 from vision.ellipse import ellipse_from_conic
 from vision.fits import fit_direct
@@ -110,13 +110,14 @@ def _streaky(truth, winding, streak, sectors=8, share=0.3):
 
 def test_a_streaky_winding_passes_the_upper_ratio_an_even_one_at_its_level_fails(core):
     """A film's radial streaks over an envelope's limit (darker fifth 1.4 times the annulus, streaks on 30 %
-    of the angles) pass ``hi`` = 1.25; an evenly lit winding at the same darker fifth (paper-like) is refused,
+    of the angles) pass ``hi`` = 1.25, as a streaky one (weaker evidence); an evenly lit winding at the same darker fifth (paper-like) is refused,
     and so is a streaky one beyond :data:`STREAKY_WINDING_MAX`."""
     truth, _ = core
     right = CirclePose(truth.translation, truth.rotation[:, 2])
     even = draw_core(truth, np.random.default_rng(7), levels=(12, 90, 126)).astype(np.float32)
     assert "reel type" in winding_reason(even, MODEL, right, RO, RATIO, None, 1.25)
-    assert winding_reason(_streaky(truth, 126, 220), MODEL, right, RO, RATIO, None, 1.25) is None
+    assert winding_look(_streaky(truth, 126, 220), MODEL, right, RO, RATIO, None, 1.25) == (None, True)
+    assert winding_look(_streaky(truth, 126, 220), MODEL, right, RO, RATIO, None, 1.5) == (None, False)  # within hi
     assert "reel type" in winding_reason(_streaky(truth, 162, 240), MODEL, right, RO, RATIO, None, 1.25)  # 1.8
 
 

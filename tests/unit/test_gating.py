@@ -60,6 +60,14 @@ def test_fit_and_spread_limits():
     assert spread_reason(None, PAPER) is not None
 
 
+def test_a_pose_whose_reel_type_only_the_streaks_tell_needs_a_tighter_axis():
+    envelope = builtin_recipe("envelope")
+    loose = PoseSpread(np.deg2rad(0.4), 1e-4, 5e-4)  # within the recipe's limit, over a third of a degree
+    assert spread_reason(loose, envelope) is None
+    assert "streaks" in spread_reason(loose, envelope, streaky=True)
+    assert spread_reason(PoseSpread(np.deg2rad(0.3), 1e-4, 5e-4), envelope, streaky=True) is None
+
+
 def test_edge_support_counts_over_the_part_of_the_border_in_the_image():
     shape = (1544, 2064)  # h, w
     envelope = builtin_recipe("envelope")
