@@ -221,20 +221,27 @@ def test_contours_merged_with_a_post_are_looked_at_when_the_proper_ones_are_no_c
     assert dist < 0.003 and ang < 0.5
 
 
-def test_a_winding_edge_darker_outside_is_no_core_border_and_no_core_seen():
-    # the reel's wound face ends 1.6 core radii out against a dark background: a ring of the core's
-    # shape whose edge is darker outside, which a core's border (hole or annulus inside) never is
-    from vision.detect import evaluate_candidate
+def _face_edge_view():
+    """A core whose reel's wound face ends 1.6 core radii out against a dark background: its truth, the
+    image (float32) and that face's edge (the image ellipse of the ring)."""
     truth = _view(0.7, 20.0, 0.3, (0.0, 0.01))
     image = draw_core(truth, np.random.default_rng(9), levels=(12, 90, 190)).astype(np.float32)
     rim = _border(truth, 1.6 * 0.085)
     mask = np.zeros(image.shape, np.uint8)
     cv2.ellipse(mask, (rim.center_px, rim.axes_px, rim.angle_deg), 255, -1)
     image[mask == 0] = 20.0
+    return truth, image, rim
+
+
+def test_a_winding_edge_darker_outside_is_no_core_border_and_no_core_seen():
+    # the reel's wound face ends 1.6 core radii out against a dark background: a ring of the core's
+    # shape whose edge is darker outside, which a core's border (hole or annulus inside) never is
+    from vision.detect import evaluate_candidate
+    truth, image, rim = _face_edge_view()
     # and a weak step where that ring's outer partner would be (the background's texture): taken for
     # the core's inner border, the ring's border is decided
     beyond = _border(truth, 1.6 * 0.085 * 85 / 77)
-    mask[:] = 0
+    mask = np.zeros(image.shape, np.uint8)
     cv2.ellipse(mask, (beyond.center_px, beyond.axes_px, beyond.angle_deg), 255, -1)
     image[mask == 0] = 50.0
     seen = []
@@ -439,12 +446,7 @@ def test_a_winding_edge_darker_outside_is_refused_for_its_polarity_before_its_bo
     # polarity refuses it before the partners' edges, the far rim and (the hint picking the solution,
     # 20 deg of tilt) the tube's inside are looked at (those would only say the border cannot be told)
     import vision.detect as detect
-    truth = _view(0.7, 20.0, 0.3, (0.0, 0.01))
-    image = draw_core(truth, np.random.default_rng(9), levels=(12, 90, 190)).astype(np.float32)
-    rim = _border(truth, 1.6 * 0.085)
-    mask = np.zeros(image.shape, np.uint8)
-    cv2.ellipse(mask, (rim.center_px, rim.axes_px, rim.angle_deg), 255, -1)
-    image[mask == 0] = 20.0
+    truth, image, rim = _face_edge_view()
     looked = []
     for name in ("border_evidence", "border_by_far_rim", "tube_choice"):
         monkeypatch.setattr(detect, name,
