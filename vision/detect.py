@@ -498,7 +498,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if why:
         return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)
-    return (Accepted(method, main_border, main.image, reel2cam, main.residual_px, main.support, spread, rim), "",
+    return (Accepted(method, main_border, main.image, reel2cam, spread, rim), "",
             faint_fit)
 
 

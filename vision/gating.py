@@ -40,8 +40,6 @@ class Accepted:
     border: str
     ellipse: Ellipse        # image (distorted) px
     reel2cam: pin.SE3
-    residual_px: float
-    support: float
     spread: PoseSpread      # of the pose (accepted poses have one: spread_reason refuses an unknown one)
     far_rim: np.ndarray | None = field(default=None, compare=False)  # (N, 2) ideal px: the tube's far rim
                                                                       # points that pinned the pose, if any
@@ -143,8 +141,9 @@ def spread_reason(spread, recipe: Recipe, streaky: bool = False) -> str | None:
     if spread.axis > np.deg2rad(recipe.max_axis_spread_deg):
         return f"axis uncertain by {np.rad2deg(spread.axis):.2f} deg (limit {recipe.max_axis_spread_deg:.2f})"
     if streaky and spread.axis > STREAKY_MAX_AXIS_SPREAD_RAD:
-        return (f"axis uncertain by {np.rad2deg(spread.axis):.2f} deg (limit {np.rad2deg(STREAKY_MAX_AXIS_SPREAD_RAD):.2f} "
-                f"where only its streaks tell the winding this reel type's)")
+        limit = np.rad2deg(STREAKY_MAX_AXIS_SPREAD_RAD)
+        return (f"axis uncertain by {np.rad2deg(spread.axis):.2f} deg (limit {limit:.2f} where only its streaks "
+                f"tell the winding this reel type's)")
     if spread.lateral > recipe.max_lateral_spread_m:
         return f"position uncertain by {spread.lateral * 1e3:.2f} mm across the view"
     if spread.axial > recipe.max_axial_spread_m:

@@ -110,8 +110,8 @@ def _streaky(truth, winding, streak, sectors=8, share=0.3):
 
 def test_a_streaky_winding_passes_the_upper_ratio_an_even_one_at_its_level_fails(core):
     """A film's radial streaks over an envelope's limit (darker fifth 1.4 times the annulus, streaks on 30 %
-    of the angles) pass ``hi`` = 1.25, as a streaky one (weaker evidence); an evenly lit winding at the same darker fifth (paper-like) is refused,
-    and so is a streaky one beyond :data:`STREAKY_WINDING_MAX`."""
+    of the angles) pass ``hi`` = 1.25, as a streaky one (weaker evidence); an evenly lit winding at the same
+    darker fifth (paper-like) is refused, and so is a streaky one beyond :data:`STREAKY_WINDING_MAX`."""
     truth, _ = core
     right = CirclePose(truth.translation, truth.rotation[:, 2])
     even = draw_core(truth, np.random.default_rng(7), levels=(12, 90, 126)).astype(np.float32)

@@ -32,7 +32,7 @@ def _far_rim(axis: np.ndarray) -> np.ndarray:
 
 def _accepted(axis: np.ndarray, rim: np.ndarray | None, centre: np.ndarray = CENTRE) -> Accepted:
     return Accepted("hough", "outer", Ellipse((800.0, 720.0), (450.0, 440.0), 0.0), frame_with_z(axis, centre),
-                    0.4, 0.6, PoseSpread(1e-3, 1e-4, 1e-3), rim)
+                    PoseSpread(1e-3, 1e-4, 1e-3), rim)
 
 
 def test_circle_distances_are_zero_on_the_circle_and_the_offset_off_it():

@@ -20,9 +20,9 @@ from vision.refine import Refined
 PAPER = builtin_recipe("paper")
 
 
-def _accepted(x, z_axis=(0.0, 0.0, 1.0), border="outer", residual=0.3, axis_spread=1e-3, depth=0.5):
+def _accepted(x, z_axis=(0.0, 0.0, 1.0), border="outer", axis_spread=1e-3, depth=0.5):
     pose = frame_with_z(np.asarray(z_axis, float), np.array([x, 0.0, depth]))
-    return Accepted("contour", border, Ellipse((0.0, 0.0), (500.0, 450.0), 0.0), pose, residual, 0.9,
+    return Accepted("contour", border, Ellipse((0.0, 0.0), (500.0, 450.0), 0.0), pose,
                     PoseSpread(axis_spread, 1e-4, 1e-3))
 
 
@@ -126,9 +126,9 @@ def test_one_core_apart_along_the_view():
 
 
 def test_the_member_the_view_pins_best():
-    # the lower residual does not say which pose is right; the smaller axis spread does
-    loose = _accepted(0.0, residual=0.2, axis_spread=np.deg2rad(0.4))
-    pinned = _accepted(0.0, residual=0.4, axis_spread=np.deg2rad(0.1), depth=0.503)
+    # the member listed first is not the pick; the smaller axis spread is
+    loose = _accepted(0.0, axis_spread=np.deg2rad(0.4))
+    pinned = _accepted(0.0, axis_spread=np.deg2rad(0.1), depth=0.503)
     best, why = select_one([loose, pinned])
     assert best is pinned and why is None
 
@@ -137,8 +137,7 @@ def test_a_border_taken_for_the_other_is_a_different_core():
     # the same ellipse as the inner border instead of the outer one: ~10% farther, a second group
     outer = _accepted(0.0)
     inner_taken = Accepted("rbrown", "outer", outer.ellipse,
-                           pin.SE3(outer.reel2cam.rotation, outer.reel2cam.translation / (77 / 85)), 0.3, 0.9,
-                           outer.spread)
+                           pin.SE3(outer.reel2cam.rotation, outer.reel2cam.translation / (77 / 85)), outer.spread)
     best, why = select_one([outer, inner_taken])
     assert best is None and "different cores" in why
 
