@@ -27,7 +27,9 @@ rim pinned the pose); for strong borders also their polarity (brighter outside) 
 it must not rest on scattered edge points off the borders' arcs, and the outer border's own axis must
 agree with the two borders' (more loosely where that axis, the pose's, is precise). A faint border's
 candidate that does not settle under the refinement is refined as the faint partner is
-(:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only not contradicted;
+(:mod:`vision.faint`), and then its pose must be confirmed by the far end, not only not contradicted
+(where the far end confirms a faint border's pose from weaker evidence only in part, a further pass from
+that pose must confirm it, and the pose is provisional: the view's only where no confirmed one is);
 one refused after its two borders' fit gets further passes, each from where the last fit puts the inner
 border, in a narrow window; the faint outer partner the inner border predicts is settled
 (:mod:`vision.faint`), and when that candidate and its passes are all refused, they are made again with
@@ -41,7 +43,8 @@ contour cut short by the lit tube wall, an inner border that does not refine) ar
 strong border within a few annulus widths outside them and evaluated from there (strong borders only:
 the paper's and tags' outer border is the strongest step). Of a method's accepted candidates, one whose
 pose puts the tube's far rim off where another candidate of the same core found it (that rim pinned the
-other's pose) is refused. The first method that leaves exactly one core, with no other core seen, wins.
+other's pose) is refused. The first method that leaves exactly one core, with no other core seen, wins (one
+whose pose is provisional only where no later method or proposal leaves a confirmed one or a doubt).
 Any doubt gives ``found=False`` with the reason. """
 
 from __future__ import annotations
@@ -63,7 +66,8 @@ from vision.contour import contour_candidates, merged_candidates
 from vision.edges import WorkImage
 from vision.ellipse import Ellipse
 from vision.faint import refine_faint
-from vision.far_end import RIM_MAX_RMS_PX, border_by_far_rim, far_end_reason, far_rim_miss_px, far_rim_points
+from vision.far_end import (RIM_MAX_RMS_PX, border_by_far_rim, far_end_check, far_end_reason, far_rim_miss_px,
+                            far_rim_points)
 from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
                            seen_support, select_one, shape_reason, spread_reason)
 from vision.hint_hough import hinted_candidates
@@ -108,7 +112,14 @@ FAINT_WINDOW = 0.4       # of the gap to the inner border: half-width of the fai
 INNER_AGREEMENT_RAD = np.deg2rad(4.0)  # the inner border's own axis and the two borders' (both_borders): a
                                        # gross check, the lit tube wall biases the former by up to ~3.5 deg
 UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement settles needs its far end to
-                               # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
+                               # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off) ...
+FIXED_POINT_FAR_END_SHARE = 0.15  # ... or, a faint border's, on this share, and then a further pass must confirm
+                                  # the pose (:func:`_fixed_point`). Over the envelope views of 13 benchmark sets
+                                  # 98 such poses had their far end confirm them on under 30 % (none in an empty
+                                  # view): 92 accurate, on 6-29 %, and 6 inaccurate (1.3-2.1 deg off, one 9.7 mm
+                                  # along the view), on 4-24 %. Of these the further pass refused two (7/71, 19/62)
+                                  # and settled two accurately (8/47, 8/203); this share refuses the two it kept
+                                  # (2026/110 on 4 %, 20/8 on 14 %)
 OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the outside-in refinement's search
                          # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
 MORE_PASSES = 4           # further passes of a faint candidate, each from the last two-border fit's inner border ...
@@ -289,6 +300,12 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     and as darker outside (:func:`_either_sign`), and the candidate is then weaker evidence, as one
     only the faint refinement settles.
 
+    A faint border's pose from weaker evidence whose far end shows where the pose puts it on less than
+    :data:`UNSETTLED_FAR_END_SHARE` of its rim, but on at least :data:`FIXED_POINT_FAR_END_SHARE`, and
+    does not contradict it, is provisional (:attr:`vision.gating.Accepted.provisional`): a further pass
+    from where it puts the inner border must pass too and give the same core (:func:`_fixed_point`), and
+    a confirmed pose of the view goes before it (:func:`vision.gating.select_one`, :func:`detect_core`).
+
     The recipe's ranges (:func:`vision.gating.shape_reason`) are those of the outer border: the strong
     one's refined ellipse, or the faint one's as the pose puts it in the image (the circle of the core's
     radius projected). A faint outer border's own ellipse is loose where it shows on a short arc only (a
@@ -336,8 +353,34 @@ def _with_passes(candidate: Ellipse, method: str, image_f: np.ndarray, camera: C
         again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
                                           shaped, settle=settle)
         if again is not None:
-            return again, why_again
+            accepted, why = again, why_again
+            break
+    if accepted is not None and accepted.provisional:
+        return _fixed_point(accepted, method, image_f, camera, recipe, hint, seen, shaped, settle)
     return accepted, why
+
+
+def _fixed_point(first: Accepted, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
+                 hint: np.ndarray | None, seen: list | None, shaped: bool, settle: list | None
+                 ) -> tuple[Accepted | None, str]:
+    """A provisional faint pose (``first``, :attr:`vision.gating.Accepted.provisional`) held to a further
+    pass from where it puts the inner border, refined within :data:`MORE_PASS_WINDOW_PX`: that pass must
+    pass every check and give the same core within :data:`vision.gating.AGREE_ALONG_M` along the view
+    (:func:`vision.gating.select_one` of the two, whose pick is returned: a confirmed one before a
+    provisional one); else the reason. The refinement of a border a few px off may follow the lit tube
+    wall's edge, and its pose, the far end barely showing, is then not where its own result leads."""
+    pose = CirclePose(first.reel2cam.translation, first.reel2cam.rotation[:, 2])
+    start = partner_ellipse(pose, recipe.core_outer_diameter / 2.0, recipe.radius_ratio, camera)
+    if start is None:
+        return None, "the pose puts the inner border behind the camera"
+    again, why, _ = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX, shaped,
+                              settle=settle)
+    if again is None:
+        return None, f"a pose the far end confirms only in part is refused on a further pass: {why}"
+    best, why = select_one([first, again])
+    if best is None:
+        return None, f"a pose the far end confirms only in part and its further pass disagree: {why}"
+    return best, ""
 
 
 def _same_start(a: Ellipse, b: Ellipse) -> bool:
@@ -485,9 +528,12 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                                 recipe.winding_ratio_max, one_occluder=True)
     if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
         return None, why, None
+    provisional = False  # a faint border's pose from weaker evidence that the far end confirms only in part
     if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
-        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,
-                             UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
+        weaker = unsettled or confirm
+        why, share = far_end_check(image_f, camera, pose, ratio * outer_r, recipe.thickness,
+                                   FIXED_POINT_FAR_END_SHARE if weaker else None)
+        provisional = weaker and not why and share < UNSETTLED_FAR_END_SHARE
     elif far_told:  # a strong border only the far rim told, weaker evidence: the pose must put it on its steps
         why = _far_told_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
     if not why and confirm and not recipe.both_borders:  # a strong border shaped by the hint: the far end confirms
@@ -498,7 +544,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if why:
         return None, why, faint_fit
     reel2cam = frame_with_z(pose.normal, pose.center)
-    return (Accepted(method, main_border, main.image, reel2cam, spread, rim), "",
+    return (Accepted(method, main_border, main.image, reel2cam, spread, rim, provisional), "",
             faint_fit)
 
 
@@ -737,9 +783,17 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
     return None
 
 
+@dataclass(frozen=True)
+class _Provisional:
+    """A method's detection from a provisional pose (:attr:`vision.gating.Accepted.provisional`): the
+    view's only when no later method or proposal finds a pose, or a doubt."""
+
+    detection: Detection
+
+
 def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, work: WorkImage,
                         camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list,
-                        tried: list[Ellipse], passes: list[tuple[Ellipse, bool]]) -> Detection | str:
+                        tried: list[Ellipse], passes: list[tuple[Ellipse, bool]]) -> Detection | _Provisional | str:
     """The detection one method's candidates settle (found, or a doubt no other method can remove:
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
 
@@ -768,7 +822,8 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
                          None, None, None, None, 0.0)
     if best is not None:
-        return Detection(True, None, method, best.border, best.ellipse, best.reel2cam, 0.0)
+        found = Detection(True, None, method, best.border, best.ellipse, best.reel2cam, 0.0)
+        return _Provisional(found) if best.provisional else found
     if len(accepted) > 1:  # several cores: doubt, and no other method can remove it
         return Detection(False, f"{method}: {reason}", None, None, None, None, 0.0)
     if any(w.startswith(AMBIGUOUS) for w in why):  # the core is there, its pose undecidable for any method
@@ -871,6 +926,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     tried: list[Ellipse] = []  # every start evaluated
     passes: list[tuple[Ellipse, bool]] = []  # every further pass's start, shaped or not
+    provisional = None  # the first method's detection from a provisional pose
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
         if method == "hough" and hint is not None:  # then the borders shaped by the hint (the strong ones' last)
@@ -881,8 +937,13 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             if not candidates:
                 continue
             outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried, passes)
+            if isinstance(outcome, _Provisional):  # weaker evidence: a later proposal's confirmed pose goes first
+                provisional = provisional or outcome.detection
+                continue
             if isinstance(outcome, Detection):
                 return replace(outcome, elapsed_s=time.perf_counter() - t0)
             first_why = first_why or outcome
         reasons.append(f"{method}: {first_why or 'no candidate'}")
+    if provisional is not None:
+        return replace(provisional, elapsed_s=time.perf_counter() - t0)
     return Detection(False, "; ".join(reasons), None, None, None, None, time.perf_counter() - t0)

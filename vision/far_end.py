@@ -190,11 +190,18 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
     With ``min_share`` the far end must also confirm the pose: show, and lie where the pose puts
     it on at least that share of its visible rim (for a pose from weaker evidence).
     """
+    return far_end_check(image, camera, pose, inner_radius, thickness, min_share)[0]
+
+
+def far_end_check(image: np.ndarray, camera: CameraModel, pose: CirclePose, inner_radius: float,
+                  thickness: float, min_share: float | None = None) -> tuple[str | None, float | None]:
+    """:func:`far_end_reason` and the share of the far end's visible rim that lies where ``pose`` puts
+    it (None: too little of it shows)."""
     base = near_shares(image, camera, [pose], inner_radius, thickness)[0]
     if base is None:
-        return None if min_share is None else "too little of the tube's far end shows to confirm the pose"
+        return (None if min_share is None else "too little of the tube's far end shows to confirm the pose"), None
     if min_share is not None and base < min_share:
-        return f"the tube's far end confirms the pose on {base:.0%} of it (at least {min_share:.0%} wanted)"
+        return f"the tube's far end confirms the pose on {base:.0%} of it (at least {min_share:.0%} wanted)", base
     tilts = np.repeat(TILTS_DEG, AZIMUTHS)
     normals = tilted_normals(pose.normal, np.deg2rad(tilts), np.tile(np.arange(AZIMUTHS) * (2 * np.pi / AZIMUTHS),
                                                                       len(TILTS_DEG)))
@@ -207,8 +214,8 @@ def far_end_reason(image: np.ndarray, camera: CameraModel, pose: CirclePose, inn
             best, best_tilt = s, float(tilt)
     if best >= BETTER_SHARE and best - base >= BETTER_BY:
         return (f"the tube's far end is where an axis {best_tilt:.0f} deg off puts it ({best:.0%} of it, "
-                f"{base:.0%} where the pose does)")
-    return None
+                f"{base:.0%} where the pose does)"), base
+    return None, base
 
 
 SEARCH_WINDOWS_PX = (30.0, 15.0, 8.0, 8.0, 8.0)  # the far rim search's half-widths, pass by pass

@@ -43,6 +43,8 @@ class Accepted:
     spread: PoseSpread      # of the pose (accepted poses have one: spread_reason refuses an unknown one)
     far_rim: np.ndarray | None = field(default=None, compare=False)  # (N, 2) ideal px: the tube's far rim
                                                                       # points that pinned the pose, if any
+    provisional: bool = field(default=False, compare=False)  # weaker evidence the far end confirmed only in
+                                                             # part (vision.detect.FIXED_POINT_FAR_END_SHARE)
 
 
 def shape_reason(outer_equivalent: Ellipse, recipe: Recipe) -> str | None:
@@ -199,7 +201,8 @@ def select_one(accepted: list[Accepted]) -> tuple[Accepted | None, str | None]:
     of one group farther apart along the view than :data:`AGREE_ALONG_M` refuse it too: one core's
     distance in doubt. The smallest axis spread picks the member whose pose the view pins best (the
     residual only says how well its edge points fit an ellipse: on benchmark envelope 18/47 two
-    members 3.0 mm apart along the view tie at 0.885 px, and the lower spread is the right one).
+    members 3.0 mm apart along the view tie at 0.885 px, and the lower spread is the right one), of the
+    members that are not ``provisional`` when there are any.
     """
     if not accepted:
         return None, "no candidate passed the checks"
@@ -210,4 +213,4 @@ def select_one(accepted: list[Accepted]) -> tuple[Accepted | None, str | None]:
     apart = max(across_and_along(a.reel2cam, b.reel2cam)[1] for a in core for b in core)
     if apart > AGREE_ALONG_M:
         return None, f"the core's accepted poses are {apart * 1e3:.1f} mm apart along the view"
-    return min(core, key=lambda a: a.spread.axis), None
+    return min(core, key=lambda a: (a.provisional, a.spread.axis)), None

@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 
 from vision.circle_pose import CirclePose, ring_points
-from vision.far_end import (POINTS, _rim_normals, _rims, border_by_far_rim, far_end_reason, far_rim_points,
-                            front_gaps_px, near_shares, tilted)
+from vision.far_end import (POINTS, _rim_normals, _rims, border_by_far_rim, far_end_check, far_end_reason,
+                            far_rim_points, front_gaps_px, near_shares, tilted)
 
 from test_vision_methods import MODEL, _view
 
@@ -58,6 +58,9 @@ def test_a_pose_from_weaker_evidence_needs_the_far_end_to_confirm_it():
     share = near_shares(img, MODEL, [off], RI, T)[0]
     assert share < 0.3
     assert "confirms the pose on" in far_end_reason(img, MODEL, off, RI, T, min_share=0.3)
+    assert far_end_check(img, MODEL, off, RI, T, min_share=0.3)[1] == share  # the reason and that share
+    # confirmed on a lower share, the axis is still refused: the far end is where a tilted one puts it
+    assert "deg off puts it" in far_end_check(img, MODEL, off, RI, T, min_share=share / 2)[0]
     blank = np.full_like(img, 100.0)  # no tube inside: nothing to confirm with
     assert far_end_reason(blank, MODEL, pose, RI, T, min_share=0.3) is not None
 

@@ -133,6 +133,15 @@ def test_the_member_the_view_pins_best():
     assert best is pinned and why is None
 
 
+def test_a_confirmed_member_goes_before_a_provisional_one():
+    # a provisional pose (the far end confirmed it only in part) is picked only where no confirmed one is,
+    # however small its spread
+    provisional = dataclasses.replace(_accepted(0.0, axis_spread=np.deg2rad(0.05)), provisional=True)
+    confirmed = _accepted(0.0, axis_spread=np.deg2rad(0.3), depth=0.502)
+    assert select_one([provisional, confirmed])[0] is confirmed
+    assert select_one([provisional])[0] is provisional
+
+
 def test_a_border_taken_for_the_other_is_a_different_core():
     # the same ellipse as the inner border instead of the outer one: ~10% farther, a second group
     outer = _accepted(0.0)
