@@ -42,7 +42,10 @@ strong border within a few annulus widths outside them and evaluated from there 
 the paper's and tags' outer border is the strongest step). Of a method's accepted candidates, one whose
 pose puts the tube's far rim off where another candidate of the same core found it (that rim pinned the
 other's pose) is refused. The first method that leaves exactly one core, with no other core seen, wins.
-Any doubt gives ``found=False`` with the reason. """
+When none does, a faint core's candidates whose border the partners' edges could not tell are, as a last
+resort, evaluated as the outer and as the inner border through every later check: each counts only where
+exactly one reading passes and the tube's far end confirms its pose, and they must leave one core, with no
+other core seen. Any doubt gives ``found=False`` with the reason. """
 
 from __future__ import annotations
 
@@ -152,6 +155,19 @@ class Detection:
     elapsed_s: float
 
 
+@dataclass(frozen=True)
+class Undecided:
+    """A faint core's candidate whose border its partners' edges cannot tell, as :func:`_evaluate` was
+    given it (``settle``: a list was), to be evaluated again as either border (:func:`_either_border`)."""
+
+    candidate: Ellipse
+    method: str
+    window_px: float | None
+    confirm: bool
+    outside_in: bool
+    settle: bool
+
+
 def _as_mono8(image) -> np.ndarray:
     if not isinstance(image, np.ndarray) or image.size == 0:
         raise InputError("detect_core: the image must be a non-empty numpy array")
@@ -225,7 +241,8 @@ def _refined_pose(ref: Refined, camera: CameraModel, recipe: Recipe, hint: np.nd
 
 def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel,
                        recipe: Recipe, hint: np.ndarray | None, seen: list | None = None, shaped: bool = False,
-                       grown: bool = False, passes: list | None = None) -> tuple[Accepted | None, str]:
+                       grown: bool = False, passes: list | None = None, undecided: list | None = None
+                       ) -> tuple[Accepted | None, str]:
     """Refine, identify the border, solve and gate one candidate; the accepted one or the reason.
 
     A candidate that does not refine where it is may lie between the two borders (a coarse
@@ -308,22 +325,24 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     the vote on other budgets or with the faint borders' wall test, two 1.0 and 2.2 deg off on 21 and 23 %).
     """
     settled: list = []
-    accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled)
+    accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled,
+                                 undecided)
     if accepted is None and settled:  # its settled faint partner refused: as the single narrowed pass refines it
         accepted, why_single = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown,
-                                            passes, None)
+                                            passes, None, undecided)
         why = why_single if accepted is not None else why
     return accepted, why
 
 
 def _with_passes(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
                  hint: np.ndarray | None, seen: list | None, shaped: bool, grown: bool, passes: list | None,
-                 settle: list | None) -> tuple[Accepted | None, str]:
+                 settle: list | None, undecided: list | None = None) -> tuple[Accepted | None, str]:
     """The first pass of :func:`evaluate_candidate` and its further passes, the faint partner settled
     (``settle`` a list, appended to when that was done; :func:`_evaluate`) or refined by one narrowed
-    pass (None); ``passes`` holds the starts made alike (``shaped``, settled or not)."""
+    pass (None); ``passes`` holds the starts made alike (``shaped``, settled or not), ``undecided`` (a
+    list) the passes whose border the partners' edges could not tell (:class:`Undecided`)."""
     accepted, why, fit = _evaluate(candidate, method, image_f, camera, recipe, hint, seen, confirm=shaped,
-                                   outside_in=not grown, settle=settle)
+                                   outside_in=not grown, settle=settle, undecided=undecided)
     alike = (shaped, settle is not None)
     for _ in range(MORE_PASSES if recipe.both_borders else 0):
         if accepted is not None or fit is None or axis_reason(fit.pose.normal, hint, recipe) is not None:
@@ -334,7 +353,7 @@ def _with_passes(candidate: Ellipse, method: str, image_f: np.ndarray, camera: C
         if passes is not None:
             passes.append((start, alike))
         again, why_again, fit = _evaluate(start, method, image_f, camera, recipe, hint, seen, MORE_PASS_WINDOW_PX,
-                                          shaped, settle=settle)
+                                          shaped, settle=settle, undecided=undecided)
         if again is not None:
             return again, why_again
     return accepted, why
@@ -350,8 +369,8 @@ def _same_start(a: Ellipse, b: Ellipse) -> bool:
 
 def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
               hint: np.ndarray | None, seen: list | None, window_px: float | None = None, confirm: bool = False,
-              outside_in: bool = True, settle: list | None = None
-              ) -> tuple[Accepted | None, str, ConcentricFit | None]:
+              outside_in: bool = True, settle: list | None = None, undecided: list | None = None,
+              border_as: str | None = None) -> tuple[Accepted | None, str, ConcentricFit | None]:
     """One pass of :func:`evaluate_candidate`: the accepted candidate or the reason, and the faint
     borders' two-border fit when one was made (also when a later check refuses).
 
@@ -360,7 +379,10 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     candidate's). ``outside_in``: a strong candidate that does not refine is refined from outside in.
     ``settle`` (a list): a faint outer border predicted by the inner one's pose is settled
     (:func:`vision.faint.refine_faint`), and True appended, unless the candidate is weaker evidence
-    (``confirm`` or unsettled); None: refined by one narrowed pass.
+    (``confirm`` or unsettled); None: refined by one narrowed pass. ``undecided`` (a list): a faint core's
+    candidate whose border the partners' edges cannot tell is appended to it (:class:`Undecided`), and
+    refused; ``border_as`` (``outer`` or ``inner``): the border is taken to be that one instead
+    (:func:`_either_border`).
     """
     ratio = recipe.radius_ratio
     outer_r = recipe.core_outer_diameter / 2.0
@@ -393,7 +415,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if not recipe.both_borders and ref.contrast < 0:  # strong: hole darker than annulus, annulus than winding
         return None, "the refined border is darker outside than inside (no core border is: a winding's edge)", None
     evidence = border_evidence(image_f, camera, ref, pose, outer_r, ratio)
-    border = None if evidence is None else evidence.decide()
+    border = None if evidence is None else border_as or evidence.decide()
+    if border is None and evidence is not None and recipe.both_borders and undecided is not None:
+        undecided.append(Undecided(candidate, method, window_px, confirm, outside_in, settle is not None))
     as_outer, far_told = pose, False  # the far rim tells strong borders (a faint core's one-border axis is wall-biased)
     if border is None and evidence is not None and not recipe.both_borders:  # the edges too weak to tell
         by_far = border_by_far_rim(image_f, camera, as_outer, ratio * outer_r, recipe.thickness, ratio)
@@ -500,6 +524,52 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, spread, rim), "",
             faint_fit)
+
+
+def _either_border(u: Undecided, image_f: np.ndarray, camera: CameraModel, recipe: Recipe, hint: np.ndarray | None
+                   ) -> tuple[Accepted | None, str]:
+    """A faint core's candidate whose border the partners' edges could not tell (``u``), evaluated as the
+    outer and as the inner border through every later check (:func:`_evaluate` with ``border_as``): the
+    accepted one when exactly one passes and the tube's far end confirms its pose (its far rim pinned it,
+    or :func:`vision.far_end.far_end_reason` on :data:`UNSETTLED_FAR_END_SHARE` of the rim), else None;
+    and why not.
+
+    The later checks tell the border again: the other border must refine, the two borders' fit hold both
+    with the outer radius within :data:`FAINT_RADIUS_REL`, the dark hole lie inside the inner border and
+    the annulus be evenly lit. Forced to the border the edges did NOT tell, none of the 2015 envelope
+    candidates of 13 benchmark sets that the edges did tell passed them.
+    """
+    accepted, why = [], []
+    for border in ("outer", "inner"):
+        a, reason, _ = _evaluate(u.candidate, u.method, image_f, camera, recipe, hint, None, u.window_px, u.confirm,
+                                 u.outside_in, [] if u.settle else None, border_as=border)
+        (accepted.append(a) if a is not None else why.append(f"as the {border} border, {reason}"))
+    if len(accepted) != 1:
+        return None, "it passes as either border" if accepted else "; ".join(why)
+    a = accepted[0]
+    if a.far_rim is None:
+        pose = CirclePose(a.reel2cam.translation, a.reel2cam.rotation[:, 2])
+        reason = far_end_reason(image_f, camera, pose, recipe.border_diameter("inner") / 2.0, recipe.thickness,
+                                UNSETTLED_FAR_END_SHARE)
+        if reason:
+            return None, reason
+    return a, ""
+
+
+def _either_border_outcome(undecided: list[Undecided], image_f: np.ndarray, camera: CameraModel, recipe: Recipe,
+                           hint: np.ndarray | None, seen: list) -> tuple[Detection | None, str | None]:
+    """The last resort of a faint core: the one core that the ``undecided`` candidates leave as either
+    border (:func:`_either_border`; :func:`vision.gating.select_one` of the accepted ones), no other core
+    ``seen``; else None and why (None when none passed). ``elapsed_s`` of the detection is left 0."""
+    accepted = [a for a in (_either_border(u, image_f, camera, recipe, hint)[0] for u in undecided) if a is not None]
+    if not accepted:
+        return None, None
+    best, reason = select_one(accepted)
+    if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
+        return None, "as either border: another core is in view (one that did not pass the checks)"
+    if best is None:
+        return None, f"as either border: {reason}"
+    return Detection(True, None, best.method, best.border, best.ellipse, best.reel2cam, 0.0), None
 
 
 def _on_outer_axis(borders: list[tuple[np.ndarray, float]], fit: ConcentricFit, outer_axis: np.ndarray,
@@ -739,7 +809,8 @@ def _agreement_reason(border: str, own_axis: np.ndarray, fit_axis: np.ndarray, l
 
 def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, work: WorkImage,
                         camera: CameraModel, recipe: Recipe, hint: np.ndarray | None, seen: list,
-                        tried: list[Ellipse], passes: list[tuple[Ellipse, bool]]) -> Detection | str:
+                        tried: list[Ellipse], passes: list[tuple[Ellipse, bool]], undecided: list[Undecided]
+                        ) -> Detection | str:
     """The detection one method's candidates settle (found, or a doubt no other method can remove:
     another core in view, several cores, an undecidable pose), or why none of them was accepted.
 
@@ -747,16 +818,17 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
     strong borders, the coreless ones grown outwards (:func:`_grown`), not the ``shaped`` ones (a vote's
     circle grown so gave a pose 23 mm off along the view, 1.9 deg off the axis, that its far end confirmed:
     set 17's tag view 289, the vote on 1500 points with the faint borders' wall test); ``tried`` (every start
-    evaluated) and ``passes`` (every further pass's start, :func:`evaluate_candidate`) are appended
-    to. ``elapsed_s`` of the detection is left 0 for the caller.
+    evaluated), ``passes`` (every further pass's start, :func:`evaluate_candidate`) and ``undecided``
+    (:class:`Undecided`) are appended to. ``elapsed_s`` of the detection is left 0 for the caller.
     """
     image_f = work.full_float
-    accepted, why, coreless = _evaluate_all(candidates, method, shaped, image_f, camera, recipe, hint, seen, passes)
+    accepted, why, coreless = _evaluate_all(candidates, method, shaped, image_f, camera, recipe, hint, seen, passes,
+                                            undecided=undecided)
     tried += candidates
     if not accepted and method in SECOND_LOOK:
         more = _untried(SECOND_LOOK[method](work, recipe), recipe, tried)[:MAX_CANDIDATES]
         accepted, why_more, coreless_more = _evaluate_all(more, method, shaped, image_f, camera, recipe, hint, seen,
-                                                          passes)
+                                                          passes, undecided=undecided)
         why, coreless = why + why_more, coreless + coreless_more
     if not accepted and not recipe.both_borders and not shaped:  # strong: the outer ones the coreless lie inside
         grown = _grown(coreless, image_f, recipe, tried)
@@ -798,7 +870,7 @@ def _agree_with_far_rims(accepted: list[Accepted], camera: CameraModel, recipe: 
 
 def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f: np.ndarray, camera: CameraModel,
                   recipe: Recipe, hint: np.ndarray | None, seen: list, passes: list[tuple[Ellipse, bool]],
-                  grown: bool = False
+                  grown: bool = False, undecided: list[Undecided] | None = None
                   ) -> tuple[list[Accepted], list[str], list[Ellipse]]:
     """:func:`evaluate_candidate` of each candidate (``shaped``: by the hint; ``grown`` ones or not):
     the accepted ones, the others' reasons and the refused candidates that reached no core (added
@@ -807,7 +879,8 @@ def _evaluate_all(candidates: list[Ellipse], method: str, shaped: bool, image_f:
     for cand in candidates:
         before = len(seen)
         try:
-            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped, grown, passes)
+            a, reason = evaluate_candidate(cand, method, image_f, camera, recipe, hint, seen, shaped, grown, passes,
+                                           undecided)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:  # degenerate geometry
             a, reason = None, f"numerical failure ({exc})"
         (accepted.append(a) if a is not None else why.append(reason))
@@ -871,6 +944,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
     seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
     tried: list[Ellipse] = []  # every start evaluated
     passes: list[tuple[Ellipse, bool]] = []  # every further pass's start, shaped or not
+    undecided: list[Undecided] = []  # faint candidates whose border the partners' edges could not tell
     for method in recipe.methods:
         finders = [(METHODS[method], False)]
         if method == "hough" and hint is not None:  # then the borders shaped by the hint (the strong ones' last)
@@ -880,9 +954,14 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
             candidates = find(work, recipe)[:MAX_CANDIDATES]
             if not candidates:
                 continue
-            outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried, passes)
+            outcome = _candidates_outcome(candidates, method, shaped, work, camera, recipe, hint, seen, tried, passes,
+                                          undecided)
             if isinstance(outcome, Detection):
                 return replace(outcome, elapsed_s=time.perf_counter() - t0)
             first_why = first_why or outcome
         reasons.append(f"{method}: {first_why or 'no candidate'}")
+    found, why = _either_border_outcome(undecided, work.full_float, camera, recipe, hint, seen)
+    if found is not None:
+        return replace(found, elapsed_s=time.perf_counter() - t0)
+    reasons += [why] if why else []
     return Detection(False, "; ".join(reasons), None, None, None, None, time.perf_counter() - t0)
