@@ -19,7 +19,8 @@ face's step onto the wall's ramp (:mod:`vision.wall_ramp`), or, where the tube's
 with the far rim's points instead of the outer border's, the tube's length pinning the axis; seen nearly
 frontally, where only the far rim's search clear of the front border finds it, on the axis it pins) and
 gated: recipe ranges (for a faint outer border those of the outer border the pose puts in the image),
-fit (the edge support counted over the part of a border in the image), pose uncertainty, axis against
+fit (the edge support counted over the part of a border in the image; for strong borders a support just
+under the limit passes where the tube's far end then confirms the pose), pose uncertainty, axis against
 the hint, the dark hole inside the inner border (for strong borders whose hole a post covers on its deep
 side: the winding and a tight fit instead), an evenly lit annulus (strictly for faint outer borders),
 the winding's look and, for faint outer borders, the tube's far end (:mod:`vision.far_end`; unless its
@@ -109,6 +110,13 @@ INNER_AGREEMENT_RAD = np.deg2rad(4.0)  # the inner border's own axis and the two
                                        # gross check, the lit tube wall biases the former by up to ~3.5 deg
 UNSETTLED_FAR_END_SHARE = 0.3  # a candidate that only the faint refinement settles needs its far end to
                                # confirm the pose on this share of the rim (an unconfirmed one was 3.2 deg off)
+SCANT_SUPPORT_SHORTFALL = 0.05  # a strong border's edge support this far below the recipe's limit (tags 35-40 %,
+SCANT_FAR_END_SHARE = 0.5       # paper 45-50 %) passes when the far end confirms the pose on this share of its rim.
+# The support limit alone refused, over the paper and tag views of 13 benchmark sets, every candidate with
+# support from 20 % to it that reached a pose: 2 accurate ones (tags 17/208 and 20/163, 39 %) whose far end
+# showed on 100 % of its rim, and 11 wrong ones on 15-21 % or where the far end did not show: 5-29 deg off (the
+# hint refused them too), and tags 17/100 (39 %, its border taken for the inner one: 2.0 deg, 8.1 mm off), which
+# passed every other check
 OUTERMOST_WINDOW = 0.75  # of the gap between the borders: half-width of the outside-in refinement's search
                          # (from between the borders it reaches the outer one, not the texture 1 gap beyond)
 MORE_PASSES = 4           # further passes of a faint candidate, each from the last two-border fit's inner border ...
@@ -263,7 +271,8 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     hint refused two 13.8 and 16.6 deg off, the far rim one). The reported ellipse is the outer
     border's when it refined, else the inner one's. A candidate that got as far as a known border,
     a pose inside the recipe and an axis along the hint is a core in view: its centre (m, camera
-    frame) is appended to ``seen`` whether or not it passes the remaining checks.
+    frame) is appended to ``seen`` whether or not it passes the remaining checks (one of scant support
+    only once it has passed them, below).
 
     For faint borders (``recipe.both_borders``) a candidate refused after its two borders' fit,
     with that fit's axis within the hint's tolerance, gets another pass from where the fit puts
@@ -306,6 +315,12 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     over the tag views of 13 benchmark sets the four strong poses from the vote it confirmed, 58-84 %,
     were 0.31 deg off the axis at most; it refused one 0.01 deg off on 25 %, set 18's view 157, and, with
     the vote on other budgets or with the faint borders' wall test, two 1.0 and 2.2 deg off on 21 and 23 %).
+
+    A strong border whose edge support lies just under the recipe's limit (within
+    :data:`SCANT_SUPPORT_SHORTFALL`: a core close up, partly out of frame) is weaker evidence too: its
+    pose must be confirmed by the far end on :data:`SCANT_FAR_END_SHARE` of the rim (a border so scant
+    told wrongly by its partners' edges passed every other check 2.0 deg off). Until it is, it is no core
+    in view (not appended to ``seen``): refused, it is a coreless candidate, as where the limit refused it.
     """
     settled: list = []
     accepted, why = _with_passes(candidate, method, image_f, camera, recipe, hint, seen, shaped, grown, passes, settled)
@@ -377,9 +392,11 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         ref = refine_faint(image_f, camera, candidate, window)
     if ref is None:
         return None, "no ellipse on the full-resolution edges", None
-    why = fit_reason(ref.residual_px, seen_support(ref.image, ref.support, image_f.shape), recipe)
+    support = seen_support(ref.image, ref.support, image_f.shape)
+    why = fit_reason(ref.residual_px, support, recipe, 0.0 if recipe.both_borders else SCANT_SUPPORT_SHORTFALL)
     if why:
         return None, why, None
+    scant = support < recipe.min_support  # a strong border's scant support: the far end must confirm the pose
     # the choice between the two solutions does not depend on the radius (it only scales the centre)
     poses = circle_poses(ref.ideal, camera.K, outer_r)
     if poses is None:
@@ -466,8 +483,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         by_far = border_by_far_rim(image_f, camera, as_outer, ratio * outer_r, recipe.thickness, ratio)
         if by_far not in (None, border):
             return None, f"the partners' edges tell the {border} border, the tube's far rim the {by_far} one", None
-    if seen is not None:
-        seen.append(pose.center)
+    if seen is not None and not scant:  # a scant one is a core in view once confirmed (refused, it reached none:
+        seen.append(pose.center)         # a coreless candidate, grown outwards as before its support passed)
     if strong_fit is not None:
         outer_own = None if ref_i is None or own_outer is None else (ref_o, own_outer)
         why = _strong_fit_reason(*strong_fit, camera.K, outer_own)
@@ -490,13 +507,16 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
                              UNSETTLED_FAR_END_SHARE if unsettled or confirm else None)
     elif far_told:  # a strong border only the far rim told, weaker evidence: the pose must put it on its steps
         why = _far_told_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness)
-    if not why and confirm and not recipe.both_borders:  # a strong border shaped by the hint: the far end confirms
-        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness, UNSETTLED_FAR_END_SHARE)
+    if not why and (confirm or scant) and not recipe.both_borders:  # strong, weaker evidence: the far end confirms
+        why = far_end_reason(image_f, camera, pose, ratio * outer_r, recipe.thickness,  # (scant: the larger share)
+                             SCANT_FAR_END_SHARE if scant else UNSETTLED_FAR_END_SHARE)
     if why:
         return None, why, faint_fit
     why = spread_reason(spread, recipe, streaky)
     if why:
         return None, why, faint_fit
+    if seen is not None and scant:
+        seen.append(pose.center)
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, spread, rim), "",
             faint_fit)

@@ -85,12 +85,13 @@ def seen_support(ellipse: Ellipse, support: float, shape: tuple[int, int]) -> fl
     return min(support / inside, 1.0) if inside >= MIN_IN_IMAGE else support
 
 
-def fit_reason(residual_px: float, support: float, recipe: Recipe) -> str | None:
-    """Why a refined fit is not good enough, or None."""
+def fit_reason(residual_px: float, support: float, recipe: Recipe, shortfall: float = 0.0) -> str | None:
+    """Why a refined fit is not good enough, or None; ``shortfall``: how far (a share of the normals) the
+    support may lie below the recipe's limit (for a candidate whose pose must then be confirmed otherwise)."""
     if residual_px > recipe.max_residual_px:
         return f"fit residual {residual_px:.2f} px above {recipe.max_residual_px:.2f} px"
-    if support < recipe.min_support:
-        return f"edge support {support:.0%} below {recipe.min_support:.0%}"
+    if support < recipe.min_support - shortfall:
+        return f"edge support {support:.0%} below {recipe.min_support - shortfall:.0%}"
     return None
 
 

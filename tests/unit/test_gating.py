@@ -54,6 +54,9 @@ def test_fit_and_spread_limits():
     assert fit_reason(0.4, 0.9, PAPER) is None
     assert "residual" in fit_reason(PAPER.max_residual_px + 0.1, 0.9, PAPER)
     assert "support" in fit_reason(0.4, PAPER.min_support - 0.1, PAPER)
+    # a shortfall lets the support lie that much below the recipe's limit, no further
+    assert fit_reason(0.4, PAPER.min_support - 0.04, PAPER, 0.05) is None
+    assert "support 44% below 45%" in fit_reason(0.4, PAPER.min_support - 0.06, PAPER, 0.05)
     assert spread_reason(PoseSpread(np.deg2rad(0.1), 1e-4, 5e-4), PAPER) is None
     assert "axis" in spread_reason(PoseSpread(np.deg2rad(PAPER.max_axis_spread_deg * 2), 1e-4, 5e-4), PAPER)
     assert "distance" in spread_reason(PoseSpread(0.0, 1e-4, PAPER.max_axial_spread_m * 2), PAPER)
