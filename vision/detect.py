@@ -72,8 +72,9 @@ from vision.ellipse import Ellipse
 from vision.faint import refine_faint
 from vision.far_end import (RIM_MAX_RMS_PX, border_by_far_rim, far_end_check, far_end_reason, far_rim_miss_px,
                             far_rim_points)
-from vision.gating import (Accepted, axis_reason, border_shape_reason, fit_reason, on_arcs, scatter_reason,
-                           seen_support, select_one, shape_reason, spread_reason)
+from vision.gating import (SAME_CORE_LATERAL_M, Accepted, axis_reason, border_shape_reason,
+                           centres_across_and_along, fit_reason, on_arcs, scatter_reason, seen_support, select_one,
+                           shape_reason, spread_reason)
 from vision.hint_hough import hinted_candidates
 from vision.hough import hough_candidates
 from vision.image_io import to_mono8
@@ -95,7 +96,8 @@ MAX_CANDIDATES = 4        # per method, in the method's order of preference
 FRONTAL_SEPARATION = np.deg2rad(3.0)
 TUBE_MIN_CONTRAST = 6.0  # grey levels between the lit wall and the deep inside, for the tube to tell
 AMBIGUOUS = "two pose solutions"  # reasons starting so: the view itself cannot tell them apart
-OTHER_CORE_M = 0.015     # a core seen this far from the accepted one is another core: doubt
+OTHER_CORE_M = 0.015     # a core seen this far from the accepted one is another core: doubt (unless another
+                         # reel type's, and the faint accepted pose held to a further pass: _other_cores_reason)
 FAR_RIM_MISS_PX = 10.0   # RMS: a pose puts the far rim another accepted candidate of its core found within this
                          # (accurate poses <= 5.8 px over the 11 benchmark sets, one 2.3 deg off 16.1 px)
 FAR_TOLD_MISS_PX = RIM_MAX_RMS_PX  # RMS: a pose whose border the far rim told puts the rim's steps within the far
@@ -185,6 +187,24 @@ class Undecided:
     confirm: bool
     outside_in: bool
     settle: bool
+
+
+@dataclass(frozen=True)
+class SeenCore:
+    """A core in view (:func:`evaluate_candidate`): a candidate that reached a known border, a pose inside the
+    recipe and an axis along the hint, whether or not it passed the later checks.
+
+    Attributes
+    ----------
+    center : ndarray (3,)
+        The pose's centre, m, camera frame.
+    other_type : bool
+        Refused for its winding (:func:`vision.border.winding_look`), having passed every check before it: a
+        core of another reel type (a neighbouring pile's).
+    """
+
+    center: np.ndarray
+    other_type: bool = False
 
 
 def _as_mono8(image) -> np.ndarray:
@@ -553,7 +573,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         if by_far not in (None, border):
             return None, f"the partners' edges tell the {border} border, the tube's far rim the {by_far} one", None
     if seen is not None and not scant:  # a scant one is a core in view once confirmed (refused, it reached none:
-        seen.append(pose.center)         # a coreless candidate, grown outwards as before its support passed)
+        seen.append(SeenCore(pose.center))  # a coreless candidate, grown outwards as before its support passed)
     if strong_fit is not None:
         outer_own = None if ref_i is None or own_outer is None else (ref_o, own_outer)
         why = _strong_fit_reason(*strong_fit, camera.K, outer_own)
@@ -570,6 +590,8 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     why, streaky = winding_look(image_f, camera, pose, outer_r, ratio, recipe.winding_ratio_min,
                                 recipe.winding_ratio_max, one_occluder=True)
     if why:  # the reel type, by the winding round the core: a further pass on the same core cannot change it
+        if seen is not None and not scant:  # the core in view (appended above) is another reel type's
+            seen[-1] = replace(seen[-1], other_type=True)
         return None, why, None
     provisional = False  # a faint border's pose from weaker evidence that the far end confirms only in part
     if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
@@ -588,7 +610,7 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
     if why:
         return None, why, faint_fit
     if seen is not None and scant:
-        seen.append(pose.center)
+        seen.append(SeenCore(pose.center))
     reel2cam = frame_with_z(pose.normal, pose.center)
     return (Accepted(method, main_border, main.image, reel2cam, spread, rim, provisional), "",
             faint_fit)
@@ -636,7 +658,7 @@ def _either_border_outcome(undecided: list[Undecided], image_f: np.ndarray, came
     if not accepted:
         return None, None
     best, reason = select_one(accepted)
-    if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
+    if best is not None and _other_cores(seen, best):
         return None, "as either border: another core is in view (one that did not pass the checks)"
     if best is None:
         return None, f"as either border: {reason}"
@@ -915,9 +937,11 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
     agreeing = _agree_with_far_rims(accepted, camera, recipe)
     best, reason = (select_one(agreeing) if agreeing or not accepted else
                     (None, "the accepted poses put the tube's far rim off where the others found it"))
-    if best is not None and any(np.linalg.norm(c - best.reel2cam.translation) > OTHER_CORE_M for c in seen):
-        return Detection(False, f"{method}: another core is in view (one that did not pass the checks)",
-                         None, None, None, None, 0.0)
+    others = [] if best is None else _other_cores(seen, best)
+    if others:  # another core in view: a doubt, unless of another reel type and the pose passes a further pass
+        best, why_other = _past_other_cores(best, others, method, shaped, image_f, camera, recipe, hint)
+        if best is None:
+            return Detection(False, f"{method}: {why_other}", None, None, None, None, 0.0)
     if best is not None:
         found = Detection(True, None, method, best.border, best.ellipse, best.reel2cam, 0.0)
         return _Provisional(found) if best.provisional else found
@@ -927,6 +951,42 @@ def _candidates_outcome(candidates: list[Ellipse], method: str, shaped: bool, wo
         return Detection(False, f"{method}: {next(w for w in why if w.startswith(AMBIGUOUS))}", None, None,
                          None, None, 0.0)
     return why[0] if why else reason
+
+
+def _other_cores(seen: list[SeenCore], best: Accepted) -> list[SeenCore]:
+    """The cores ``seen`` farther than :data:`OTHER_CORE_M` from the accepted pose ``best``: other cores."""
+    return [c for c in seen if np.linalg.norm(c.center - best.reel2cam.translation) > OTHER_CORE_M]
+
+
+def _past_other_cores(best: Accepted, others: list[SeenCore], method: str, shaped: bool, image_f: np.ndarray,
+                      camera: CameraModel, recipe: Recipe, hint: np.ndarray | None) -> tuple[Accepted | None, str]:
+    """The accepted faint pose ``best`` of a view in which ``others`` (:func:`_other_cores`, not empty) are
+    seen, when they are all of another reel type: each refused for its winding
+    (:attr:`SeenCore.other_type`) or on the viewing ray of one that was (within
+    :data:`vision.gating.SAME_CORE_LATERAL_M` across it: the same ellipse taken as the other border, its
+    centre scaled by the radius ratio, which then fails an earlier check such as the dark hole); and
+    ``best``, weaker evidence then (a core in view we could not vet fully), held to a further pass
+    (:func:`_fixed_point`; a provisional pose has been already). Else None and why.
+
+    Over the envelope views of 13 benchmark sets six were refused for another core in view: in each it was
+    a paper reel of a neighbouring pile (its front within 5 mm of the refused poses refused for their
+    winding, and readings as the other border 0.1-0.2 mm across its ray, 10 % nearer). The further pass
+    confirmed the five accurate poses (its pick within 0.06 mm across, 1.1 mm along the view, 0.15 deg of
+    the truth) and refused the one 5.4 mm off along the view (15/224: the pass's distance uncertain by
+    4.7 mm, limit 1.5; that check waived, its pose was 12.7 mm off, 7.3 mm from the first along the view,
+    which :func:`vision.gating.select_one` refuses too). Strong borders (paper, tags) keep the doubt: no
+    benchmark view has the case, nor data on their further pass.
+    """
+    doubt = "another core is in view (one that did not pass the checks)"
+    vetted = [c.center for c in others if c.other_type]
+    if not recipe.both_borders or not all(
+            c.other_type or any(centres_across_and_along(c.center, v)[0] <= SAME_CORE_LATERAL_M for v in vetted)
+            for c in others):
+        return None, doubt
+    if best.provisional:
+        return best, ""
+    confirmed, why = _fixed_point(best, method, image_f, camera, recipe, hint, None, shaped, [])
+    return confirmed, "" if confirmed is not None else f"{doubt}, another reel type's; {why}"
 
 
 def _agree_with_far_rims(accepted: list[Accepted], camera: CameraModel, recipe: Recipe) -> list[Accepted]:
@@ -1021,7 +1081,7 @@ def detect_core(image: np.ndarray, recipe: Recipe, camera: CameraModel, axis_hin
         hint = hint / np.linalg.norm(hint)
     work = WorkImage.of(img)
     reasons = []
-    seen: list[np.ndarray] = []  # centres of every core seen (candidates with a known border), m
+    seen: list[SeenCore] = []  # every core seen (candidates with a known border)
     tried: list[Ellipse] = []  # every start evaluated
     passes: list[tuple[Ellipse, bool]] = []  # every further pass's start, shaped or not
     provisional = None  # the first method's detection from a provisional pose

@@ -169,8 +169,14 @@ def across_and_along(a: pin.SE3, b: pin.SE3) -> tuple[float, float]:
     """Distance (m) between the centres of poses ``a`` and ``b``: across and along the viewing ray of their
     midpoint (the camera at the origin). A pose's distance along the view is its least certain part (the
     ellipse's size), so one core's poses differ mostly along it."""
-    d = b.translation - a.translation
-    ray = (a.translation + b.translation) / np.linalg.norm(a.translation + b.translation)
+    return centres_across_and_along(a.translation, b.translation)
+
+
+def centres_across_and_along(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Distance (m) between two centres (3,) m in the camera frame, across and along the viewing ray of
+    their midpoint (:func:`across_and_along`)."""
+    d = b - a
+    ray = (a + b) / np.linalg.norm(a + b)
     along = float(d @ ray)
     return float(np.linalg.norm(d - along * ray)), abs(along)
 
