@@ -45,7 +45,8 @@ strong border within a few annulus widths outside them and evaluated from there 
 the paper's and tags' outer border is the strongest step). Of a method's accepted candidates, one whose
 pose puts the tube's far rim off where another candidate of the same core found it (that rim pinned the
 other's pose) is refused. The first method that leaves exactly one core, with no other core seen, wins (one
-whose pose is provisional only where no later method or proposal leaves a confirmed one or a doubt).
+whose pose is provisional only where no later method or proposal leaves a confirmed one or a doubt; a faint
+core's pose beside cores seen only of another reel type, by their winding, once a further pass confirms it).
 When none does, a faint core's candidates whose border the partners' edges could not tell are, as a last
 resort, evaluated as the outer and as the inner border through every later check: each counts only where
 exactly one reading passes, the tube's far end confirms its pose and so does a further pass from it, and
@@ -318,9 +319,9 @@ def evaluate_candidate(candidate: Ellipse, method: str, image_f: np.ndarray, cam
     it: the 6 that passed were 0.52 deg, 0.19 mm across and 3.6 mm along the view off at most; the
     hint refused two 13.8 and 16.6 deg off, the far rim one). The reported ellipse is the outer
     border's when it refined, else the inner one's. A candidate that got as far as a known border,
-    a pose inside the recipe and an axis along the hint is a core in view: its centre (m, camera
-    frame) is appended to ``seen`` whether or not it passes the remaining checks (one of scant support
-    only once it has passed them, below).
+    a pose inside the recipe and an axis along the hint is a core in view: it is appended to ``seen``
+    (:class:`SeenCore`, marked another reel type's where its winding refuses it) whether or not it passes
+    the remaining checks (one of scant support only once it has passed them, below).
 
     For faint borders (``recipe.both_borders``) a candidate refused after its two borders' fit,
     with that fit's axis within the hint's tolerance, gets another pass from where the fit puts
