@@ -45,6 +45,8 @@ class Accepted:
                                                                       # points that pinned the pose, if any
     provisional: bool = field(default=False, compare=False)  # weaker evidence the far end confirmed only in
                                                              # part (vision.detect.FIXED_POINT_FAR_END_SHARE)
+    partly_confirmed: bool = field(default=False, compare=False)  # a settled faint pose the far end confirmed on
+                                                                  # under vision.detect.UNSETTLED_FAR_END_SHARE
 
 
 def shape_reason(outer_equivalent: Ellipse, recipe: Recipe) -> str | None:

@@ -29,7 +29,7 @@ def test_a_pose_the_far_end_confirms_in_part_whose_further_pass_is_refused_is_no
     # end on 24 % of it; the pass from where it puts the inner border is refused (its outer border's own axis off)
     det = _bench_outcome(62, 19, "envelope")[0]
     assert not det.found, det.reason
-    monkeypatch.setattr(detect, "_fixed_point", lambda first, *args: (first, ""))  # no further pass
+    monkeypatch.setattr(detect, "_fixed_point", lambda first, *args, **kwargs: (first, ""))  # no further pass
     assert _bench_outcome(62, 19, "envelope")[1] == "inaccurate"
 
 
