@@ -23,5 +23,8 @@ def test_the_far_rim_clear_of_the_front_border_pins_the_axis_the_two_borders_mis
     assert np.linalg.norm(det.reel2cam.translation - truth.translation) <= 0.002
     whole_arc = detect.far_rim_points
     monkeypatch.setattr(detect, "far_rim_points", lambda *args: whole_arc(*args[:5]))  # never clear of the front
+    fixed_point = detect._fixed_point  # and no further pass of a partly confirmed pose, which corrects it otherwise
+    monkeypatch.setattr(detect, "_fixed_point", lambda first, *args, required=True, **kwargs:
+                        fixed_point(first, *args, **kwargs) if required else (first, ""))
     without = detect.detect_core(image, recipe, MODEL, hint)
     assert without.found and _axis_deg(without, truth) > 1.0
