@@ -427,9 +427,9 @@ def _fixed_point(first: Accepted, method: str, image_f: np.ndarray, camera: Came
                  border_as: str | None = None, required: bool = True) -> tuple[Accepted | None, str]:
     """A faint pose of weaker evidence (``first``: provisional, :attr:`vision.gating.Accepted.provisional`,
     or of a border only the later checks told, :func:`_either_border`) or partly confirmed (not ``required``,
-    below) held to a further pass from where it
-    puts the inner border, refined within :data:`MORE_PASS_WINDOW_PX` (``border_as``: the border taken to
-    be the inner one, not told by the partners' edges): that pass must pass every check and give the same
+    below) held to a further pass from where it puts the inner border, refined within
+    :data:`MORE_PASS_WINDOW_PX` (``border_as``: the border taken to be the inner one, not told by the
+    partners' edges): that pass must pass every check and give the same
     core within :data:`vision.gating.AGREE_ALONG_M` along the view (:func:`vision.gating.select_one` of the
     two, whose pick is returned: a confirmed one before a provisional one); else the reason. The
     refinement of a border a few px off may follow the lit tube wall's edge, and its pose, weakly
@@ -612,8 +612,9 @@ def _evaluate(candidate: Ellipse, method: str, image_f: np.ndarray, camera: Came
         if seen is not None and not scant:  # the core in view (appended above) is another reel type's
             seen[-1] = replace(seen[-1], other_type=True)
         return None, why, None
-    provisional = partly = False  # a faint border's pose the far end confirms only in part: provisional from weaker
-    if recipe.both_borders and rim is None:  # evidence, else partly confirmed; checked through the tube's length
+    # a faint border's pose the far end confirms only in part: provisional from weaker evidence, else partly confirmed
+    provisional = partly = False
+    if recipe.both_borders and rim is None:  # the faint border's pose, checked through the tube's length
         weaker = unsettled or confirm
         why, share = far_end_check(image_f, camera, pose, ratio * outer_r, recipe.thickness,
                                    FIXED_POINT_FAR_END_SHARE if weaker else None)
