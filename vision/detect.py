@@ -641,9 +641,10 @@ def _either_border(u: Undecided, image_f: np.ndarray, camera: CameraModel, recip
                    ) -> tuple[Accepted | None, str]:
     """A faint core's candidate whose border the partners' edges could not tell (``u``), evaluated as the
     outer and as the inner border through every later check (:func:`_evaluate` with ``border_as``): the
-    accepted one when exactly one passes, the tube's far end confirms its pose (its far rim pinned it, or
-    :func:`vision.far_end.far_end_reason` on :data:`UNSETTLED_FAR_END_SHARE` of the rim) and a further pass
-    from it does too (:func:`_fixed_point`), else None; and why not.
+    accepted one when exactly one passes, the tube's far end confirms its pose (its far rim pinned it, or it
+    shows where the pose puts it on :data:`UNSETTLED_FAR_END_SHARE` of the rim: the pose is neither
+    provisional nor partly confirmed) and a further pass from it does too (:func:`_fixed_point`), else None;
+    and why not.
 
     The later checks tell the border again: the other border must refine, the two borders' fit hold both
     with the outer radius within :data:`FAINT_RADIUS_REL`, the dark hole lie inside the inner border and
@@ -660,12 +661,8 @@ def _either_border(u: Undecided, image_f: np.ndarray, camera: CameraModel, recip
     if len(accepted) != 1:
         return None, "it passes as either border" if accepted else "; ".join(why)
     a = accepted[0]
-    if a.far_rim is None:
-        pose = CirclePose(a.reel2cam.translation, a.reel2cam.rotation[:, 2])
-        reason = far_end_reason(image_f, camera, pose, recipe.border_diameter("inner") / 2.0, recipe.thickness,
-                                UNSETTLED_FAR_END_SHARE)
-        if reason:
-            return None, reason
+    if a.provisional or a.partly_confirmed:  # its far end, checked in _evaluate, shows on under the share wanted
+        return None, f"the tube's far end confirms the pose on less than {UNSETTLED_FAR_END_SHARE:.0%} of it"
     return _fixed_point(a, u.method, image_f, camera, recipe, hint, None, u.confirm, [] if u.settle else None,
                         border_as="inner")
 
